@@ -1,0 +1,22 @@
+"""The pure core of Modular Designer: catalog, design, AIM, graph, kinematics.
+
+Nothing here imports viser (a test keeps it so).
+"""
+
+from ._aim import AIM, aim_document, build_aim, design_from_aim_data, paper_fig3b_aim
+from ._catalog import Catalog, CatalogFile, ModuleType, builtin_catalog, load_catalog_file, parse_module_type
+from ._design import Connection, Design, JointRef, Layout, LinkRef, Module, PortRef
+from ._errors import CatalogError, DesignerError, EditError, FileFormatError, LoopClosureError
+from ._graph import kinematic_graph, metrics, module_graph, repeated_pattern
+from ._io import design_document, design_to_dict, dumps, load
+from ._kinematics import KinematicModel, compile_design, forward_kinematics_design, model_of, solve_closure
+from ._tolerance import Tolerance, tol
+
+__all__ = [
+    "AIM", "Catalog", "CatalogError", "CatalogFile", "Connection", "Design", "DesignerError", "EditError",
+    "FileFormatError", "JointRef", "KinematicModel", "Layout", "LinkRef", "LoopClosureError", "Module",
+    "ModuleType", "PortRef", "Tolerance", "aim_document", "build_aim", "builtin_catalog", "compile_design",
+    "design_document", "design_from_aim_data", "design_to_dict", "dumps", "forward_kinematics_design",
+    "kinematic_graph", "load", "load_catalog_file", "metrics", "model_of", "module_graph", "paper_fig3b_aim",
+    "parse_module_type", "repeated_pattern", "solve_closure", "tol",
+]

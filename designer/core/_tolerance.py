@@ -1,0 +1,26 @@
+"""One tolerance object for the whole project (trimesh-style)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """Numerical tolerances, in SI units.
+
+    Attributes:
+        position: metres; two frames closer than this are at the same place.
+        angle: radians; two frames rotated by less than this agree.
+        zero: generic "is this a zero" threshold for unit-less comparisons.
+        closure: residual (norm of the 6-vector [angle rad, distance m]) that a
+            numerically solved loop closure must reach to count as closed.
+    """
+
+    position: float = 1e-6
+    angle: float = 1e-6
+    zero: float = 1e-9
+    closure: float = 1e-7
+
+
+tol = Tolerance()
