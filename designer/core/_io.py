@@ -177,8 +177,11 @@ def design_from_section(sec: DesignSection, source: str, catalog: Catalog | None
                     if far.module in placed:
                         continue
                     used.add(ci)
-                    design = design.attach(types[far.module], far.port, (near.module, near.port), twist=c.twist,
-                                           module_id=far.module)
+                    try:
+                        design = design.attach(types[far.module], far.port, (near.module, near.port),
+                                               twist=c.twist, module_id=far.module)
+                    except EditError as e:
+                        raise EditError(f"at connections.{ci}: {e}") from None
                     placed.add(far.module)
                     queue.append(far.module)
         # Reorder modules and connections to the file's order (numbering follows it).
@@ -209,7 +212,10 @@ def design_from_section(sec: DesignSection, source: str, catalog: Catalog | None
         for ci, c in enumerate(sec.connections):
             if ci in used:
                 continue
-            design = design.connect((c.a.module, c.a.port), (c.b.module, c.b.port), twist=c.twist)
+            try:
+                design = design.connect((c.a.module, c.a.port), (c.b.module, c.b.port), twist=c.twist)
+            except EditError as e:
+                raise EditError(f"at connections.{ci}: {e}") from None
         # Put the connections in the file's order.
         key = {frozenset([(c.a.module, c.a.port), (c.b.module, c.b.port)]): k for k, c in enumerate(sec.connections)}
         design = design._replace(connections=tuple(sorted(

@@ -69,7 +69,8 @@ class KinematicModel:
         q = np.asarray(q, dtype=float)
         assert q.shape[-1] == self.n_axes, f"expected {self.n_axes} joint values, got shape {q.shape}"
         batch = q.shape[:-1]
-        qv = np.where(self.qidx >= 0, q[..., np.maximum(self.qidx, 0)], 0.0)  # (..., n, K)
+        # Padding indices are -1: they pick the appended zero.
+        qv = np.concatenate([q, np.zeros(batch + (1,))], -1)[..., self.qidx]  # (..., n, K)
         E = _se3.exp_twist(self.screws, qv)  # (..., n, K, 4, 4)
         rel = self.pre @ E[..., 0, :, :] @ E[..., 1, :, :] @ E[..., 2, :, :] @ self.post
         out = np.empty(batch + (self.n_links, 4, 4))

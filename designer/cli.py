@@ -1,0 +1,214 @@
+"""The ``designer`` command line.
+
+    designer aim FILE [--json]
+    designer import-aim AIM.json -o DESIGN.json [--module-type NAME]
+    designer metrics FILE
+    designer validate FILE
+    designer fk FILE [--q VALUES.json]
+    designer export-urdf FILE -o OUT.urdf
+    designer workspace FILE --samples N [--tool LINK] [-o cloud.ply]
+    designer serve [--host H] [--port P] [--design FILE] [--autosave PATH]
+
+FILE is a design file or an AIM JSON file (bare or full). Bad input prints
+what is wrong and where, never a traceback, and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .core import DesignerError, aim_document, build_aim, design_document, dumps, load, metrics
+from .core._aim import design_from_aim_data
+from .core._io import _load_json
+from .core._errors import FileFormatError
+
+
+def _load(path: str, catalog_path: str | None = None):
+    cat = None
+    if catalog_path:
+        from .core import load_catalog_file
+
+        cat = load_catalog_file(catalog_path)
+    return load(Path(path), catalog=cat)
+
+
+def cmd_aim(a) -> int:
+    d = _load(a.file, a.catalog)
+    if a.json:
+        sys.stdout.write(dumps(aim_document(d)))
+    else:
+        print(build_aim(d).to_text())
+    return 0
+
+
+def cmd_import_aim(a) -> int:
+    cat = None
+    if a.catalog:
+        from .core import load_catalog_file
+
+        cat = load_catalog_file(a.catalog)
+    data, source = _load_json(Path(a.aim))
+    if not isinstance(data, dict):
+        raise FileFormatError(f"{source}: expected a JSON object")
+    d = design_from_aim_data(data, source, module_type=a.module_type, catalog=cat)
+    Path(a.output).write_text(dumps(design_document(d)))
+    print(f"wrote {a.output}: {len(d.modules)} modules, {len(d.connections)} connections")
+    return 0
+
+
+def cmd_metrics(a) -> int:
+    print(json.dumps(metrics(_load(a.file, a.catalog)), indent=2))
+    return 0
+
+
+def cmd_validate(a) -> int:
+    d = _load(a.file, a.catalog)
+    m = metrics(d, pattern_budget=0)
+    print(f"{a.file}: valid design: {m['modules']} modules, {m['links']} links, {m['joints']} joints, "
+          f"{m['loops']} loop(s), {m['molecules']} molecule(s)")
+    return 0
+
+
+def cmd_fk(a) -> int:
+    from .core import model_of
+
+    d = _load(a.file, a.catalog)
+    if a.q:
+        data, source = _load_json(Path(a.q))
+        if not isinstance(data, dict) or not all(isinstance(v, (int, float)) for v in data.values()):
+            raise FileFormatError(f"{source}: expected a JSON object mapping joint-axis names to radians")
+        d = d.set_joint_values(data)
+    model = model_of(d)
+    poses = model.fk(d.q_vector())
+    out = {
+        "axes": dict(zip(model.axis_names, map(float, d.q_vector()))),
+        "links": [],
+    }
+    for i in sorted(range(model.n_links), key=lambda i: int(model.labels[i][1:])):
+        l = model.links[i]
+        t = d.type_of(l.module)
+        out["links"].append({
+            "label": model.labels[i],
+            "module": l.module,
+            "role": t.links[l.index].name,
+            "T_world_link": np.round(poses[i], 12).tolist(),
+        })
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+def cmd_export_urdf(a) -> int:
+    from .core._urdf import export_urdf
+
+    d = _load(a.file, a.catalog)
+    res = export_urdf(d)
+    Path(a.output).write_text(res.xml)
+    print(f"wrote {a.output}")
+    for cut in res.cut_connections:
+        print(f"loop cut at connector {cut}", file=sys.stderr)
+    return 0
+
+
+def cmd_workspace(a) -> int:
+    from .core import model_of
+    from .core._workspace import sample_workspace, write_ply
+
+    d = _load(a.file, a.catalog)
+    model = model_of(d)
+    if a.tool:
+        if a.tool not in model.labels:
+            raise DesignerError(f"--tool {a.tool}: no such link (links: {', '.join(sorted(model.labels, key=lambda s: int(s[1:])))})")
+        link = model.labels.index(a.tool)
+    else:
+        from .core import metrics as _m
+
+        ee = _m(d, pattern_budget=0)["end_effectors"]
+        if not ee:
+            raise DesignerError("the design has no end-effector; pass --tool LINK")
+        link = model.labels.index(ee[-1])
+    progress = None
+    bar = None
+    if a.samples >= 20000 and sys.stderr.isatty() or a.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=a.samples, unit="samples", file=sys.stderr)
+        progress = lambda done, total: bar.update(done - bar.n)
+    ws = sample_workspace(model, link, a.samples, rng=np.random.default_rng(a.seed), q_base=d.q_vector(),
+                          progress=progress)
+    if bar is not None:
+        bar.close()
+    summary = {"link": model.labels[link], **ws.summary()}
+    if a.output:
+        write_ply(ws.points, a.output)
+        summary["ply"] = a.output
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def cmd_serve(a) -> int:
+    from .app import serve
+
+    return serve(host=a.host, port=a.port, design_file=a.design, autosave=a.autosave, catalog_file=a.catalog,
+                 examples_dir=a.examples)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="designer", description="Modular Designer: modular robot configurations, AIM, kinematics.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def add(name, fn, help_, file=True):
+        sp = sub.add_parser(name, help=help_, description=help_)
+        if file:
+            sp.add_argument("file", metavar="FILE", help="design file or AIM JSON file")
+        sp.add_argument("--catalog", help="extra catalog file (module types) to load")
+        sp.set_defaults(fn=fn)
+        return sp
+
+    sp = add("aim", cmd_aim, "print the AIM as the paper prints it, or as AIM JSON")
+    sp.add_argument("--json", action="store_true", help="print AIM JSON")
+    sp = add("import-aim", cmd_import_aim, "rebuild a design from an AIM JSON file (bare or full)", file=False)
+    sp.add_argument("aim", metavar="AIM.json")
+    sp.add_argument("-o", "--output", required=True, metavar="DESIGN.json")
+    sp.add_argument("--module-type", default="robmat", help="catalog type for a bare AIM's modules (default robmat)")
+    add("metrics", cmd_metrics, "graph-complexity metrics as one JSON object")
+    add("validate", cmd_validate, "check a file; exit 0 if it holds a valid design")
+    sp = add("fk", cmd_fk, "forward kinematics: every link's pose T_world_link as JSON")
+    sp.add_argument("--q", metavar="VALUES.json", help="JSON object mapping joint-axis names (J3_q2) to radians")
+    sp = add("export-urdf", cmd_export_urdf, "export the design as URDF (loops cut at a connector)")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT.urdf")
+    sp = add("workspace", cmd_workspace, "sample the reachable positions of an end-effector")
+    sp.add_argument("--samples", type=int, required=True)
+    sp.add_argument("--tool", metavar="LINK", help="link label (default: the last end-effector)")
+    sp.add_argument("-o", "--output", metavar="cloud.ply")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--progress", action="store_true", help="always show a progress bar")
+    sp = add("serve", cmd_serve, "start the web designer", file=False)
+    sp.add_argument("--host", default="127.0.0.1")
+    sp.add_argument("--port", type=int, default=8080)
+    sp.add_argument("--design", metavar="FILE", help="open this design instead of the embedded default")
+    sp.add_argument("--autosave", metavar="PATH", help="autosave file (default: ~/.local/state/modular-designer/autosave.json)")
+    sp.add_argument("--examples", metavar="DIR", help="folder of example designs to offer")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except DesignerError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,28 @@
+"""JSON Schemas of the file formats, generated from the pydantic models."""
+
+from __future__ import annotations
+
+from ._aim import AimDocument
+from ._catalog import CatalogFile
+from ._io import DesignDocument
+
+SCHEMAS = {
+    "aim.schema.json": (AimDocument, "Modular Designer AIM JSON",
+                        "Assembly Incidence Matrix of a modular robot design (links x joints; port numbers for "
+                        "connectors, -1/1 for internal joints) with an optional 'design' section that rebuilds "
+                        "the design exactly. Without it the file is a bare AIM."),
+    "design.schema.json": (DesignDocument, "Modular Designer design file",
+                           "Modules, connections (port to port with a connector twist), roots with base poses "
+                           "and joint values."),
+    "catalog.schema.json": (CatalogFile, "Modular Designer catalog file", "Module types and the gender mating rule."),
+}
+
+
+def json_schemas() -> dict[str, dict]:
+    out = {}
+    for name, (model, title, desc) in SCHEMAS.items():
+        s = model.model_json_schema()
+        s = {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": f"modular-designer/{name}",
+             **s, "title": title, "description": desc}
+        out[name] = s
+    return out
