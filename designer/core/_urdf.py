@@ -66,6 +66,9 @@ class CutConnection:
             f"{self.link_a} and {self.link_b} closes a {kind}; cut"
         )
 
+    def __str__(self) -> str:
+        return self.describe()
+
 
 @dataclass(frozen=True)
 class UrdfExport:
