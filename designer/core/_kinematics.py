@@ -19,7 +19,9 @@ constraints (chords) that the joint values must satisfy.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -29,9 +31,31 @@ from ._errors import EditError, LoopClosureError
 from ._tolerance import tol
 
 K_MAX = 3  # most axes any internal joint has (spherical)
+FK_CHUNK = 256  # configurations per batched walk (bench/bench_fk.py measures the effect)
 
 
-@dataclass(frozen=True)
+def _screw_frame(S: np.ndarray) -> tuple[np.ndarray, int, float]:
+    """A frame G with exp([S] t) = G J(t) G^-1, J a z rotation (with pitch h
+    times t along z) for |w| = 1, or a z translation for w = 0."""
+    w, v = S[:3], S[3:]
+    nw = np.linalg.norm(w)
+    if nw > 0.5:
+        z = w / nw
+        h = float(z @ v)
+        origin = np.cross(z, v)  # the point on the axis closest to the origin
+        kind = 1
+    else:
+        z = v / np.linalg.norm(v)
+        h, origin, kind = 0.0, np.zeros(3), 2
+    x = np.cross(z, [1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    G = np.eye(4)
+    G[:3, 0], G[:3, 1], G[:3, 2], G[:3, 3] = x, y, z, origin
+    return G, kind, h
+
+
+@dataclass(frozen=True, eq=False)
 class Chord:
     """A connection that closes a loop: T_world_A @ T_A_B must equal T_world_B."""
 
@@ -43,7 +67,7 @@ class Chord:
     axes: tuple[int, ...]  # joint axes on the tree path between A and B
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class KinematicModel:
     """A design compiled into flat arrays. Links are in topological order."""
 
@@ -64,24 +88,123 @@ class KinematicModel:
     def n_links(self) -> int:
         return len(self.links)
 
+    # -------------------------------------------------------------- FK
+    @cached_property
+    def _factors(self):
+        """Each link's relative transform factored as
+        ``A0 @ J(q_a) @ A1 @ J(q_b) @ A2 @ J(q_c) @ A3`` where J is a rotation
+        about (or translation along) z: every screw exp([S] t) = G J(t) G^-1
+        with G a fixed frame whose z axis is the screw axis. Padding slots
+        have J = I (their q index picks an appended zero)."""
+        n = self.n_links
+        A = np.tile(np.eye(4), (n, K_MAX + 1, 1, 1))
+        kind = np.zeros((n, K_MAX), dtype=np.int8)  # 0 none, 1 revolute, 2 prismatic
+        pitch = np.zeros((n, K_MAX))
+        for i in range(n):
+            left = self.pre[i]
+            for k in range(K_MAX):
+                if self.qidx[i, k] < 0:
+                    continue
+                G, kd, h = _screw_frame(self.screws[i, k])
+                A[i, k] = left @ G
+                left = _se3.inv(G)
+                kind[i, k], pitch[i, k] = kd, h
+            A[i, K_MAX] = left @ self.post[i]
+        # The same factors as a program per link for the batched walk. Active
+        # slots come first (compile_design fills them in order).
+        program = []
+        for i in range(n):
+            active = [k for k in range(K_MAX) if self.qidx[i, k] >= 0]
+            assert active == list(range(len(active))), "active screw slots must come first"
+            ops = []
+            for k in active:
+                after = A[i, k + 1] if k + 1 < len(active) else A[i, K_MAX]
+                ops.append((int(self.qidx[i, k]), int(kind[i, k]), float(pitch[i, k]), after.copy()))
+            A0 = A[i, 0] if active else A[i, 0] @ A[i, K_MAX]
+            program.append((int(self.parent[i]), A0.copy(), ops))
+        return A, kind, pitch, program
+
+    @cached_property
+    def _child_counts(self) -> np.ndarray:
+        return np.bincount(self.parent[self.parent >= 0], minlength=self.n_links)
+
     def fk(self, q: np.ndarray) -> np.ndarray:
-        """T_world_link for every link: q (..., n_axes) -> (..., n_links, 4, 4)."""
+        """T_world_link for every link: q (..., n_axes) -> (..., n_links, 4, 4).
+
+        Two evaluation orders give the same poses: for one or a few
+        configurations, all relative transforms are built at once across
+        links and then composed down the tree; for a large batch, the tree is
+        walked once and every step is vectorised across the batch (batch-last
+        3x4 poses, one small GEMM per fixed factor)."""
         q = np.asarray(q, dtype=float)
         assert q.shape[-1] == self.n_axes, f"expected {self.n_axes} joint values, got shape {q.shape}"
         batch = q.shape[:-1]
-        # Padding indices are -1: they pick the appended zero.
-        qv = np.concatenate([q, np.zeros(batch + (1,))], -1)[..., self.qidx]  # (..., n, K)
-        E = _se3.exp_twist(self.screws, qv)  # (..., n, K, 4, 4)
-        rel = self.pre @ E[..., 0, :, :] @ E[..., 1, :, :] @ E[..., 2, :, :] @ self.post
-        out = np.empty(batch + (self.n_links, 4, 4))
-        parent = self.parent
-        for i in range(self.n_links):
-            p = parent[i]
+        B = int(np.prod(batch)) if batch else 1
+        flat = q.reshape(B, self.n_axes)
+        if B < 8:
+            out = np.stack([self._fk_one(x) for x in flat])
+        else:  # chunks keep each step's arrays in cache
+            buf = np.empty((self.n_links, 4, B, 4))  # [link, row, config, column]
+            buf[:, 3, :, :3] = 0.0
+            buf[:, 3, :, 3] = 1.0
+            for k in range(0, B, FK_CHUNK):
+                self._fk_batched(flat[k:k + FK_CHUNK], buf[:, :, k:k + FK_CHUNK])
+            out = buf.transpose(2, 0, 1, 3)
+        shape = batch + (self.n_links, 4, 4)
+        return out if out.shape == shape else out.reshape(shape)
+
+    def _fk_one(self, q: np.ndarray) -> np.ndarray:
+        A, kind, pitch, _ = self._factors
+        n = self.n_links
+        qv = np.append(q, 0.0)[self.qidx]  # (n, K); padding picks the zero
+        J = np.tile(np.eye(4), (n, K_MAX, 1, 1))
+        rev = kind == 1
+        c, s = np.cos(qv), np.sin(qv)
+        J[..., 0, 0] = np.where(rev, c, 1.0)
+        J[..., 1, 1] = J[..., 0, 0]
+        J[..., 0, 1] = np.where(rev, -s, 0.0)
+        J[..., 1, 0] = np.where(rev, s, 0.0)
+        J[..., 2, 3] = np.where(kind == 2, qv, 0.0) + pitch * qv
+        rel = A[:, 0] @ J[:, 0] @ A[:, 1] @ J[:, 1] @ A[:, 2] @ J[:, 2] @ A[:, 3]
+        rel_list = list(rel)
+        T = [None] * n
+        for i, p in enumerate(self.parent.tolist()):
+            T[i] = rel_list[i] if p < 0 else T[p] @ rel_list[i]
+        return np.stack(T) if n else np.zeros((0, 4, 4))
+
+    def _fk_batched(self, q: np.ndarray, buf: np.ndarray) -> None:
+        """Poses for q (B, n_axes) into ``buf`` (n_links, 4, B, 4), [link,
+        row, config, column], walking the tree once.
+
+        A pose is kept as (3, B, 4): rows, configurations, columns. A fixed
+        factor A is then one GEMM ((3B, 4) @ A), and a z rotation is one
+        complex multiply: columns (x, y) viewed as x + iy turn into
+        (x c + y s) + i (y c - x s) = (x + iy) e^{-i q}."""
+        _, _, _, program = self._factors
+        B = q.shape[0]
+        rot = np.exp(-1j * q.T)  # (n_axes, B)
+        qT = q.T
+        cols: dict[int, np.ndarray] = {}
+        pending = self._child_counts.copy()
+        for i, (p, A0, ops) in enumerate(program):
             if p < 0:
-                out[..., i, :, :] = rel[..., i, :, :]
+                T = np.repeat(A0[None, :3, :], B, axis=0).transpose(1, 0, 2).copy()  # (3, B, 4)
             else:
-                out[..., i, :, :] = out[..., p, :, :] @ rel[..., i, :, :]
-        return out
+                T = (cols[p].reshape(-1, 4) @ A0).reshape(3, B, 4)
+                pending[p] -= 1
+                if not pending[p]:
+                    del cols[p]
+            for a, kd, h, Ak in ops:
+                if kd == 1:
+                    T.view(np.complex128)[..., 0] *= rot[a]
+                    if h:
+                        T[..., 3] += T[..., 2] * (h * qT[a])
+                else:
+                    T[..., 3] += T[..., 2] * qT[a]
+                T = (T.reshape(-1, 4) @ Ak).reshape(3, B, 4)
+            if pending[i]:
+                cols[i] = T
+            buf[i, :3] = T
 
     def closure_residual(self, poses: np.ndarray, chords=None) -> np.ndarray:
         """Stacked 6-vectors (rotation vector, translation) of loop errors."""
@@ -167,9 +290,9 @@ def compile_design(design: Design) -> KinematicModel:
         scr[start] = np.zeros((K_MAX, 6))
         qix[start] = -np.ones(K_MAX, dtype=int)
         path_axes[start] = frozenset()
-        queue = [start]
+        queue = deque([start])
         while queue:
-            u = queue.pop(0)
+            u = queue.popleft()
             for v, kind, data, forward in adj[u]:
                 if v in parent_of:
                     continue
@@ -311,9 +434,6 @@ def close_loops(design: Design, held: list[int]) -> Design:
         return design
     q, err = solve_closure(model, design.q_vector(), held)
     if err > tol.closure * 10:
-        if held:
-            # Try again from the held values with the rest at the old solution.
-            pass
         names = ", ".join(model.axis_names[i] for i in held) or "the joint values"
         raise EditError(
             f"the requested pose cannot close the loop(s): with {names} held, the best closure leaves a residual of "

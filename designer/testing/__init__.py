@@ -12,6 +12,7 @@ the app without a browser::
         client.wait_for(lambda: client.has_scene_node("/design/m1"))
 """
 
+from ._harness import DesignerHarness, DesignerPage, PageAim, parse_aim_markdown, parse_metrics_markdown
 from ._client import (
     ByteMark,
     FileDownload,
@@ -24,6 +25,11 @@ from ._client import (
 )
 
 __all__ = [
+    "DesignerHarness",
+    "DesignerPage",
+    "PageAim",
+    "parse_aim_markdown",
+    "parse_metrics_markdown",
     "ByteMark",
     "FileDownload",
     "GuiElement",

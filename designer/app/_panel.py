@@ -1,0 +1,400 @@
+"""One browser's control panel: its own selection, the shared design's views.
+
+Every connected browser gets its own panel (``client.gui``) so each has its
+own selection; all panels show the same design and are refreshed on every
+change. The panel only translates: clicks become ``Session`` edits, a
+refused edit becomes a message in the page, and the design stays as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+import viser
+
+from ..core import DesignerError, PortRef
+from ._graph_svg import graph_svg
+
+if TYPE_CHECKING:
+    from ._app import DesignerApp
+
+AIM_TABLE_MAX_LINKS = 64
+TWIST_OPTIONS = ("0", "1", "2", "3")
+
+
+@dataclass
+class Selection:
+    ports: list[PortRef] = field(default_factory=list)  # newest last, at most two
+    module: str | None = None
+
+
+def metrics_markdown(m: dict) -> str:
+    rows = ["| metric | value |", "|---|---|"]
+    for k, v in m.items():
+        if k == "repeated_pattern":
+            v = "none" if v is None else f"{v['copies']} copies of a {v['unit_modules']}-module unit ({', '.join(v['unit_types'])})"
+        elif isinstance(v, dict):
+            v = ", ".join(f"{a}: {b}" for a, b in v.items()) or "none"
+        elif isinstance(v, list):
+            v = ", ".join(map(str, v)) or "none"
+        rows.append(f"| {k} | {v} |")
+    return "\n".join(rows)
+
+
+class ClientPanel:
+    def __init__(self, app: "DesignerApp", client: viser.ClientHandle):
+        self.app = app
+        self.client = client
+        self.sel = Selection()
+        self._lock = threading.RLock()
+        self._sliders: dict[tuple[str, int], viser.GuiSliderHandle] = {}
+        self._folders: dict[str, viser.GuiFolderHandle] = {}
+        self._folder_types: dict[str, str] = {}
+        self._sel_nodes: list = []
+        self._modal = None
+        self._acks = 0
+        self._build()
+
+    # ------------------------------------------------------------ layout
+    def _build(self) -> None:
+        gui = self.client.gui
+        app = self.app
+        cat = app.session.catalog
+        # A hidden counter of handled events: test harnesses wait on it to know
+        # that the server has finished with what they sent (designer.testing).
+        self.ack = gui.add_markdown("ack 0", visible=False)
+        self.status = gui.add_markdown(self._status_text(None))
+        with gui.add_folder("Edit", expand_by_default=True):
+            self.undo_btn = gui.add_button("Undo", icon=viser.Icon.ARROW_BACK_UP)
+            self.redo_btn = gui.add_button("Redo", icon=viser.Icon.ARROW_FORWARD_UP)
+        self.undo_btn.on_click(self._h(lambda e: self._run(lambda: app.session.undo())))
+        self.redo_btn.on_click(self._h(lambda e: self._run(lambda: app.session.redo())))
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Build", icon=viser.Icon.PUZZLE):
+            self.selection_md = gui.add_markdown("")
+            self.type_dd = gui.add_dropdown("Module type", cat.names, initial_value=cat.names[0])
+            self.port_dd = gui.add_dropdown("Its port", self._port_options(cat.names[0]))
+            self.twist_dd = gui.add_dropdown("Twist (quarter turns)", TWIST_OPTIONS, initial_value="0")
+            self.attach_btn = gui.add_button("Attach", hint="Attach a new module by 'Its port' to the selected free port")
+            self.connect_btn = gui.add_button("Connect selected ports", hint="Join the two selected free ports (closes a loop)")
+            self.place_btn = gui.add_button("Place as new molecule", hint="Place a module of this type as the root of a new molecule")
+            self.remove_btn = gui.add_button("Remove selected module", color="red")
+            self.clear_btn = gui.add_button("Clear selection")
+        self._joints_tab = tabs.add_tab("Joints", icon=viser.Icon.ADJUSTMENTS)
+        with self._joints_tab:
+            self.reset_btn = gui.add_button("Reset pose")
+            self.random_btn = gui.add_button("Random pose")
+            self.joints_md = gui.add_markdown("")
+        with tabs.add_tab("AIM", icon=viser.Icon.TABLE):
+            self.aim_md = gui.add_markdown("")
+        with tabs.add_tab("Graph", icon=viser.Icon.CHART_DOTS_3):
+            self.graph_html = gui.add_html("")
+        with tabs.add_tab("Metrics", icon=viser.Icon.CHART_BAR):
+            self.metrics_md = gui.add_markdown("")
+        with tabs.add_tab("Files", icon=viser.Icon.FILES):
+            self.dl_aim = gui.add_button("Download AIM JSON")
+            self.dl_design = gui.add_button("Download design JSON")
+            self.dl_urdf = gui.add_button("Download URDF")
+            self.upload = gui.add_upload_button("Open file (design or AIM JSON)", mime_type="application/json")
+            names = app.example_names() or ["(none)"]
+            self.example_dd = gui.add_dropdown("Example", names, initial_value=names[0])
+            self.example_btn = gui.add_button("Open example")
+            self.files_md = gui.add_markdown(app.autosave_note())
+
+        self.type_dd.on_update(self._h(self._on_type_change))
+        for dd in (self.port_dd, self.twist_dd, self.example_dd):
+            dd.on_update(self._h(lambda e: None))
+        self.attach_btn.on_click(self._h(lambda e: self._attach()))
+        self.connect_btn.on_click(self._h(lambda e: self._connect()))
+        self.place_btn.on_click(self._h(lambda e: self._run(lambda: app.session.place(self.type_dd.value))))
+        self.remove_btn.on_click(self._h(lambda e: self._ask_remove()))
+        self.clear_btn.on_click(self._h(lambda e: self.select(None)))
+        self.reset_btn.on_click(self._h(lambda e: self._run(app.session.reset_pose)))
+        self.random_btn.on_click(self._h(lambda e: self._run(app.session.random_pose)))
+        self.dl_aim.on_click(self._h(lambda e: self._download("design.aim.json", app.session.aim_json)))
+        self.dl_design.on_click(self._h(lambda e: self._download("design.json", app.session.design_json)))
+        self.dl_urdf.on_click(self._h(lambda e: self._download("design.urdf", app.session.urdf)))
+        self.upload.on_upload(self._h(self._on_upload))
+        self.example_btn.on_click(self._h(lambda e: self._open_example()))
+        self.refresh(structure=True)
+
+    def _port_options(self, type_name: str) -> tuple[str, ...]:
+        return tuple(str(p) for p in self.app.session.catalog[type_name].port_numbers)
+
+    def _on_type_change(self, event) -> None:
+        opts = self._port_options(self.type_dd.value)
+        self.port_dd.options = opts
+        if self.port_dd.value not in opts:
+            self.port_dd.value = opts[0]
+
+    # ----------------------------------------------------------- actions
+    def _h(self, fn):
+        """Wrap a callback so that every handled browser event is acknowledged."""
+
+        def handler(event):
+            try:
+                fn(event)
+            finally:
+                if getattr(event, "client", None) is not None:
+                    self.acknowledge()
+
+        return handler
+
+    def acknowledge(self) -> None:
+        with self._lock:
+            self._acks += 1
+            self.ack.content = f"ack {self._acks}"
+
+    def message(self, text: str, *, error: bool = False) -> None:
+        """Show a message in this browser: a notification and the status line."""
+        self.status.content = self._status_text(text, error)
+        self.client.add_notification("Refused" if error else "Done", text, color="red" if error else "green",
+                                     auto_close_seconds=None if error else 4.0, with_close_button=True)
+
+    def _status_text(self, text: str | None, error: bool = False) -> str:
+        head = "**Modular Designer**"
+        if not text:
+            return head
+        return f"{head}\n\n{'⚠ ' if error else ''}{text}"
+
+    def _run(self, fn, done: str | None = None) -> bool:
+        try:
+            fn()
+        except DesignerError as e:
+            self.message(str(e), error=True)
+            return False
+        if done:
+            self.message(done)
+        return True
+
+    def _attach(self) -> None:
+        if not self.sel.ports:
+            self.message("select a free port first (click a green port marker)", error=True)
+            return
+        to = self.sel.ports[-1]
+        t, port, k = self.type_dd.value, int(self.port_dd.value), int(self.twist_dd.value)
+        before = {m.id for m in self.app.session.design.modules}
+
+        def edit():
+            self.app.session.attach(t, port, to, twist=k)
+
+        if self._run(edit):
+            new = [m.id for m in self.app.session.design.modules if m.id not in before]
+            self.sel = Selection(module=new[0] if new else None)
+            self._show_selection()
+            self.message(f"attached {new[0] if new else t} ({t}) by port {port} to {to}, twist {k}")
+
+    def _connect(self) -> None:
+        if len(self.sel.ports) < 2:
+            self.message("select two free ports to connect (click two green port markers)", error=True)
+            return
+        a, b = self.sel.ports[-2:]
+        k = int(self.twist_dd.value)
+        if self._run(lambda: self.app.session.connect(a, b, twist=k)):
+            self.sel = Selection()
+            self._show_selection()
+            self.message(f"connected {a} to {b}, twist {k}")
+
+    def _ask_remove(self) -> None:
+        m = self.sel.module
+        if m is None:
+            self.message("select a module first (click it in the 3-D view)", error=True)
+            return
+        try:
+            plan = self.app.session.removal_plan(m)
+        except DesignerError as e:
+            self.message(str(e), error=True)
+            return
+        if self._modal is not None:
+            self._modal.close()
+        gui = self.client.gui
+        with gui.add_modal("Remove module") as modal:
+            extra = [x for x in plan if x != m]
+            text = f"Remove **{m}**" + (f" and what would float away with it: **{', '.join(extra)}**?" if extra else "?")
+            gui.add_markdown(text)
+            ok = gui.add_button("Remove", color="red")
+            cancel = gui.add_button("Cancel")
+        self._modal = modal
+
+        def confirm(_):
+            modal.close()
+            self._modal = None
+            if self._run(lambda: self.app.session.remove(m)):
+                self.sel = Selection()
+                self._show_selection()
+                self.message(f"removed {', '.join(plan)}")
+
+        def dismiss(_):
+            modal.close()
+            self._modal = None
+
+        ok.on_click(self._h(confirm))
+        cancel.on_click(self._h(dismiss))
+
+    def _download(self, name: str, producer) -> None:
+        try:
+            content = producer()
+        except DesignerError as e:
+            self.message(str(e), error=True)
+            return
+        self.client.send_file_download(name, content.encode())
+
+    def _on_upload(self, event) -> None:
+        f = self.upload.value
+        if self._run(lambda: self.app.session.load_bytes(f.content, f.name)):
+            self.select(None)
+            self.message(f"opened {f.name}")
+
+    def _open_example(self) -> None:
+        name = self.example_dd.value
+        if self._run(lambda: self.app.open_example(name)):
+            self.select(None)
+            self.message(f"opened example {name}")
+
+    def _on_slider(self, key: tuple[str, int], event) -> None:
+        if event.client is None:  # our own write from refresh()
+            return
+        session = self.app.session
+        # Events run on a thread pool and may be handled out of order: read the
+        # slider's latest value only once we hold the session lock.
+        with session.lock:
+            design = session.design
+            if not design.has_module(key[0]) or key not in self._sliders:
+                return
+            s = design.layout.axis_slices[key[0]]
+            name = design.layout.axis_names[s.start + key[1]]
+            value = float(np.radians(self._sliders[key].value))
+            ok = self._run(lambda: session.set_joint_values({name: value}, origin=self.client.client_id))
+            if not ok:
+                self.refresh(structure=False)  # put the slider back
+
+    # --------------------------------------------------------- selection
+    def on_port_click(self, module: str, port: int) -> None:
+        ref = PortRef(module, port)
+        with self._lock:
+            ports = [p for p in self.sel.ports if p != ref] + [ref]
+            self.sel = Selection(ports=ports[-2:], module=None)
+            self._show_selection()
+            self.acknowledge()
+
+    def on_module_click(self, module: str) -> None:
+        with self._lock:
+            self.sel = Selection(module=module)
+            self._show_selection()
+            self.acknowledge()
+
+    def select(self, sel: Selection | None) -> None:
+        with self._lock:
+            self.sel = sel or Selection()
+            self._show_selection()
+
+    def _show_selection(self) -> None:
+        d = self.app.session.design
+        # Drop selections that no longer exist or are no longer free.
+        self.sel.ports = [p for p in self.sel.ports if d.has_module(p.module) and d.connection_at(p) is None
+                          and p.port in d.type_of(p.module).port_numbers]
+        if self.sel.module and not d.has_module(self.sel.module):
+            self.sel.module = None
+        lines = []
+        if self.sel.ports:
+            lines.append("Selected port" + ("s: " if len(self.sel.ports) > 1 else ": ") +
+                         ", ".join(f"**{p}**" for p in self.sel.ports))
+        if self.sel.module:
+            lines.append(f"Selected module: **{self.sel.module}** ({d.module(self.sel.module).type})")
+        if not lines:
+            lines.append("Nothing selected: click a green port marker to attach there, or a module to select it."
+                         if d.modules else "The design is empty: pick a module type and press *Place as new molecule*.")
+        self.selection_md.content = "\n\n".join(lines)
+        for h in self._sel_nodes:
+            h.remove()
+        self._sel_nodes = []
+        for p in self.sel.ports:
+            t = d.type_of(p.module)
+            link = t.port(p.port).link
+            T = t.port(p.port).matrix
+            self._sel_nodes.append(self.client.scene.add_icosphere(
+                f"/design/{p.module}/{link}/port{p.port}_selected", radius=0.011, color=(255, 200, 0),
+                position=T[:3, 3] + T[:3, 2] * 0.007, opacity=0.6, subdivisions=1))
+
+    # ------------------------------------------------------------ refresh
+    def refresh(self, *, structure: bool, only_axes: set[str] | None = None) -> None:
+        """Show the session's current design in this panel."""
+        with self._lock:
+            s = self.app.session
+            d = s.design
+            self.undo_btn.disabled = not s.can_undo()
+            self.redo_btn.disabled = not s.can_redo()
+            if structure:
+                aim = s.aim()
+                if len(aim.link_labels) == 0:
+                    self.aim_md.content = "*empty design*"
+                elif len(aim.link_labels) <= AIM_TABLE_MAX_LINKS:
+                    self.aim_md.content = f"**AIM** ({len(aim.link_labels)} links x {len(aim.joint_labels)} joints)\n\n" + aim.to_markdown()
+                else:
+                    self.aim_md.content = (f"**AIM**: {len(aim.link_labels)} x {len(aim.joint_labels)}, too large to show "
+                                           "as a table here; download it as AIM JSON from the Files tab.")
+                self.metrics_md.content = metrics_markdown(s.metrics())
+                self.graph_html.content = graph_svg(d)
+                self._sync_sliders(d)
+                self._show_selection()
+            self._set_slider_values(d, None if structure else only_axes)
+
+    def _sync_sliders(self, d) -> None:
+        gui = self.client.gui
+        lay = d.layout
+        want: dict[tuple[str, int], tuple[str, float, float]] = {}
+        for m in d.modules:
+            t = d.catalog[m.type]
+            s = lay.axis_slices[m.id]
+            lim = t.axis_limits
+            for k in range(s.stop - s.start):
+                want[(m.id, k)] = (lay.axis_names[s.start + k], float(np.degrees(lim[k, 0])), float(np.degrees(lim[k, 1])))
+        for key in list(self._sliders):
+            if key not in want or self._folder_types.get(key[0]) != d.module(key[0]).type:
+                self._sliders.pop(key).remove()
+        for mid in list(self._folders):
+            if not d.has_module(mid) or self._folder_types.get(mid) != d.module(mid).type:
+                self._folders.pop(mid).remove()
+                self._folder_types.pop(mid, None)
+        q = d.q_vector()
+        for m in d.modules:
+            s = lay.axis_slices[m.id]
+            if s.stop == s.start:
+                continue
+            if m.id not in self._folders:
+                with self._joints_tab:
+                    self._folders[m.id] = gui.add_folder(f"{m.id} ({m.type})", expand_by_default=len(d.modules) <= 8)
+                self._folder_types[m.id] = m.type
+            for k in range(s.stop - s.start):
+                key = (m.id, k)
+                label, lo, hi = want[key]
+                h = self._sliders.get(key)
+                if h is None:
+                    with self._folders[m.id]:
+                        h = gui.add_slider(label, min=lo, max=hi, step=0.5, initial_value=float(np.degrees(q[s.start + k])))
+                    h.on_update(self._h(lambda e, key=key: self._on_slider(key, e)))
+                    self._sliders[key] = h
+                elif h.label != label:
+                    h.label = label
+        self.joints_md.content = (f"{len(self._sliders)} joint axes, in degrees." if self._sliders else "No joint axes.")
+        loops = [c for c in self.app.session_model().chords if not c.rigid]
+        if loops:
+            self.joints_md.content += (" This design has a closed chain: moving a slider holds that axis and the "
+                                       "other loop axes follow so the loop stays closed.")
+
+    def _set_slider_values(self, d, only_axes: set[str] | None = None) -> None:
+        q = np.degrees(d.q_vector())
+        lay = d.layout
+        for (mid, k), h in self._sliders.items():
+            if not d.has_module(mid):
+                continue
+            i = lay.axis_slices[mid].start + k
+            if only_axes is not None and lay.axis_names[i] not in only_axes:
+                continue
+            v = float(q[i])
+            if abs(h.value - v) > 1e-6:
+                h.value = v

@@ -1,0 +1,174 @@
+"""The shared 3-D view: one frame per link at its live pose, its mesh, free
+port markers, the root and end-effector frames.
+
+Structure edits are applied as a diff keyed by (module id, link index): a
+link's mesh is sent once when its module appears and afterwards only moved;
+pose changes send only the frames whose pose changed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import trimesh
+import viser
+import viser.transforms as vtf
+
+from ..core import Design, LinkRef, model_of
+
+MESH_DIR = Path(__file__).resolve().parent.parent.parent / "static_meshes"
+PORT_RADIUS = 0.007
+FREE_PORT_COLOR = (40, 200, 90)
+
+
+@lru_cache(maxsize=None)
+def load_mesh(path: str) -> tuple[np.ndarray, np.ndarray]:
+    m = trimesh.load(path, force="mesh")
+    return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.uint32)
+
+
+def node_name(module: str, link: str) -> str:
+    return f"/design/{module}/{link}"
+
+
+def port_node_name(module: str, link: str, port: int) -> str:
+    return f"/design/{module}/{link}/port{port}"
+
+
+@dataclass
+class _LinkNodes:
+    frame: viser.FrameHandle
+    mesh: object | None
+    extras: dict[str, object] = field(default_factory=dict)  # name -> handle (ports, axes, labels)
+    pose: np.ndarray | None = None
+
+
+class SceneView:
+    """Keeps ``server.scene`` in step with the session's design."""
+
+    def __init__(self, server: viser.ViserServer, *, mesh_dir: Path = MESH_DIR,
+                 on_port_click: Callable | None = None, on_module_click: Callable | None = None):
+        self.server = server
+        self.mesh_dir = Path(mesh_dir)
+        self.on_port_click = on_port_click
+        self.on_module_click = on_module_click
+        self._links: dict[tuple[str, int], _LinkNodes] = {}
+        self._types: dict[str, str] = {}
+        server.scene.add_frame("/design", show_axes=False)
+        server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, position=(0.0, 0.0, -0.1))
+
+    # ------------------------------------------------------------------
+    def sync(self, design: Design, poses: np.ndarray) -> None:
+        """Bring the scene to ``design`` at ``poses`` (T_world_link per model link)."""
+        model = model_of(design)
+        scene = self.server.scene
+        want = {(l.module, l.index) for l in model.links}
+        # Modules whose type changed under the same id are redrawn.
+        for key in list(self._links):
+            mid = key[0]
+            if key not in want or design.module(mid).type != self._types.get(mid):
+                self._remove_link(key)
+        for m in design.modules:
+            self._types[m.id] = m.type
+        roots = {r for r, _ in design.roots}
+        for i, l in enumerate(model.links):
+            key = (l.module, l.index)
+            t = design.type_of(l.module)
+            spec = t.links[l.index]
+            nodes = self._links.get(key)
+            if nodes is None:
+                name = node_name(l.module, spec.name)
+                frame = scene.add_frame(name, show_axes=False)
+                mesh = None
+                if spec.mesh and (self.mesh_dir / spec.mesh).exists():
+                    v, f = load_mesh(str(self.mesh_dir / spec.mesh))
+                    mesh = scene.add_mesh_simple(f"{name}/mesh", v, f, color=spec.color)
+                    self._bind_module_click(mesh, l.module)
+                nodes = _LinkNodes(frame, mesh)
+                self._links[key] = nodes
+                if l.index == 0:
+                    nodes.extras["name"] = scene.add_label(f"{name}/name", l.module, position=(0.0, 0.0, 0.0),
+                                                           font_screen_scale=0.8)
+            self._sync_extras(design, l, spec, nodes, is_root=(l.index == 0 and l.module in roots))
+        self.set_poses(design, poses)
+
+    def _bind_module_click(self, handle, module: str) -> None:
+        if self.on_module_click is not None:
+            handle.on_click(lambda event, m=module: self.on_module_click(event, m))
+
+    def _sync_extras(self, design: Design, l: LinkRef, spec, nodes: _LinkNodes, *, is_root: bool) -> None:
+        scene = self.server.scene
+        t = design.type_of(l.module)
+        base = node_name(l.module, spec.name)
+        free = {p for p in design.free_ports(l.module) if t.port(p).link == spec.name}
+        want: dict[str, Callable[[], object]] = {}
+        for p in free:
+            T = t.port(p).matrix
+            nm = f"port{p}"
+
+            def make(p=p, T=T, nm=nm):
+                h = scene.add_icosphere(f"{base}/{nm}", radius=PORT_RADIUS, color=FREE_PORT_COLOR,
+                                        position=T[:3, 3] + T[:3, 2] * PORT_RADIUS, subdivisions=1)
+                scene.add_label(f"{base}/{nm}/label", str(p), position=(0.0, 0.0, 0.0), font_screen_scale=0.7)
+                if self.on_port_click is not None:
+                    h.on_click(lambda event, m=l.module, pp=p: self.on_port_click(event, m, pp))
+                return h
+
+            want[nm] = make
+        if is_root:
+            want["root_axes"] = lambda: scene.add_frame(f"{base}/root_axes", axes_length=0.05, axes_radius=0.002)
+        if spec.end_effector or self._is_leaf_end(design, l):
+            want["ee_axes"] = lambda: scene.add_frame(f"{base}/ee_axes", axes_length=0.035, axes_radius=0.0015,
+                                                      origin_color=(220, 40, 40))
+        for nm in list(nodes.extras):
+            if nm == "name":
+                continue
+            if nm not in want:
+                nodes.extras.pop(nm).remove()
+        for nm, make in want.items():
+            if nm not in nodes.extras:
+                nodes.extras[nm] = make()
+
+    @staticmethod
+    def _is_leaf_end(design: Design, l: LinkRef) -> bool:
+        """An end-effector frame: the free end link of a module at a leaf of the design."""
+        t = design.type_of(l.module)
+        if len(t.links) < 2 or l.index != len(t.links) - 1:
+            return False
+        link = t.links[l.index].name
+        used = [c for c in design.connections if c.touches(l.module)]
+        on_this = [c for c in used if t.port(c.end(l.module).port).link == link]
+        return not on_this
+
+    def _remove_link(self, key) -> None:
+        nodes = self._links.pop(key)
+        for h in nodes.extras.values():
+            h.remove()
+        if nodes.mesh is not None:
+            nodes.mesh.remove()
+        nodes.frame.remove()
+
+    def set_poses(self, design: Design, poses: np.ndarray) -> int:
+        """Move link frames to ``poses``; returns how many frames moved."""
+        model = model_of(design)
+        moved = 0
+        for i, l in enumerate(model.links):
+            nodes = self._links.get((l.module, l.index))
+            if nodes is None:
+                continue
+            T = poses[i]
+            if nodes.pose is not None and np.allclose(nodes.pose, T, atol=1e-9):
+                continue
+            nodes.pose = T.copy()
+            nodes.frame.wxyz = vtf.SO3.from_matrix(T[:3, :3]).wxyz
+            nodes.frame.position = T[:3, 3]
+            moved += 1
+        return moved
+
+    def link_node(self, module: str, link_index: int) -> str | None:
+        nodes = self._links.get((module, link_index))
+        return nodes.frame.name if nodes else None

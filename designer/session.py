@@ -1,0 +1,317 @@
+"""A design session: the design, undo/redo, autosave. No viser here.
+
+The ``Session`` owns the one canonical state (a ``Design`` value) and
+everything a user needs around it: every edit goes through ``apply``, which
+either installs the new design (pushing the old one on the undo stack,
+saving, and telling listeners) or raises the ``DesignerError`` with the
+design unchanged. It is safe to call from many threads at once (browser
+events arrive on a thread pool): edits are serialised by one lock.
+
+Joint-value edits from a dragged slider are coalesced: consecutive joint
+moves form one undo step, so undo after a drag returns to the pose before
+the drag, not one slider tick back.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Mapping
+
+import numpy as np
+
+from .core import (
+    Catalog, Design, DesignerError, EditError, PortRef, aim_document, build_aim, builtin_catalog, design_document,
+    dumps, load, metrics, model_of,
+)
+
+DEFAULT_AUTOSAVE = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state")) / "modular-designer" / "autosave.json"
+
+
+@dataclass(frozen=True)
+class Change:
+    """What a listener is told after every change."""
+
+    design: Design
+    kind: str  # "structure" (modules/connections changed) or "pose" (only joint values / base poses)
+    description: str
+    origin: object = None  # who asked (a browser's client id), if anyone said
+    axes: tuple[str, ...] = ()  # for a pose change: the axes that were set (the rest may have followed)
+    before: Design | None = None
+
+    def moved_axes(self) -> tuple[str, ...] | None:
+        """For a pose change, the axes whose values changed (None: anything may have)."""
+        if self.kind != "pose" or self.before is None or self.before.layout.axis_names != self.design.layout.axis_names:
+            return None
+        a, b = self.before.q_vector(), self.design.q_vector()
+        return tuple(n for n, x, y in zip(self.design.layout.axis_names, a, b) if x != y)
+
+
+Listener = Callable[[Change], None]
+
+
+class Session:
+    def __init__(
+        self,
+        design: Design | None = None,
+        *,
+        catalog: Catalog | None = None,
+        autosave: str | Path | None = None,
+        history_limit: int = 500,
+        pose_save_interval: float = 0.5,
+    ):
+        self.catalog = catalog or (design.catalog if design is not None else builtin_catalog())
+        self._design = design if design is not None else Design(catalog=self.catalog)
+        self._undo: list[tuple[Design, str]] = []
+        self._redo: list[tuple[Design, str]] = []
+        self._lock = threading.RLock()
+        self._listeners: list[Listener] = []
+        self._history_limit = history_limit
+        self._coalesce_pose = False
+        self.autosave_path = Path(autosave) if autosave else None
+        self._pose_save_interval = pose_save_interval
+        self._save_timer: threading.Timer | None = None
+        self._derived: dict[str, object] = {}
+        self.title: str | None = None
+
+    # ------------------------------------------------------------ state
+    @property
+    def design(self) -> Design:
+        return self._design
+
+    @property
+    def lock(self) -> threading.RLock:
+        return self._lock
+
+    def can_undo(self) -> bool:
+        return bool(self._undo)
+
+    def can_redo(self) -> bool:
+        return bool(self._redo)
+
+    def history(self) -> list[str]:
+        return [d for _, d in self._undo]
+
+    def subscribe(self, listener: Listener) -> Callable[[], None]:
+        self._listeners.append(listener)
+        return lambda: self._listeners.remove(listener)
+
+    # ---------------------------------------------------------- derived
+    def _cached(self, key: str, fn):
+        d = self._design
+        hit = self._derived.get(key)
+        if hit is not None and hit[0] is d:
+            return hit[1]
+        val = fn(d)
+        self._derived[key] = (d, val)
+        return val
+
+    def aim(self):
+        return self._cached("aim", build_aim)
+
+    def metrics(self) -> dict:
+        # Metrics depend on structure only: reuse across pose changes.
+        d = self._design
+        hit = self._derived.get("metrics")
+        if hit is not None and hit[0] == (d.modules, d.connections, d.roots.__len__()):
+            return hit[1]
+        val = metrics(d)
+        self._derived["metrics"] = ((d.modules, d.connections, d.roots.__len__()), val)
+        return val
+
+    def poses(self) -> np.ndarray:
+        return self._cached("poses", lambda d: model_of(d).fk(d.q_vector()))
+
+    # ------------------------------------------------------------ edits
+    def apply(self, edit: Callable[[Design], Design], description: str, *, kind: str = "structure",
+              origin: object = None, axes: tuple[str, ...] = ()) -> Design:
+        """Run ``edit`` on the current design; install its result or raise."""
+        with self._lock:
+            before = self._design
+            after = edit(before)  # raises DesignerError: nothing changed
+            if after == before:
+                return before
+            coalesce = kind == "pose" and self._coalesce_pose and self._undo
+            if not coalesce:
+                self._undo.append((before, description))
+                del self._undo[: max(0, len(self._undo) - self._history_limit)]
+            self._redo.clear()
+            self._coalesce_pose = kind == "pose"
+            self._design = after
+            self._changed(Change(after, kind, description, origin, axes, before))
+            return after
+
+    def _changed(self, change: Change) -> None:
+        self._schedule_save(immediate=change.kind != "pose")
+        for fn in list(self._listeners):
+            fn(change)
+
+    def place(self, type_name: str, **kw) -> Design:
+        return self.apply(lambda d: d.place(type_name, **kw), f"place {type_name}")
+
+    def attach(self, type_name: str, port: int, to, *, twist: int = 0, module_id: str | None = None) -> Design:
+        to = PortRef(*to) if not isinstance(to, PortRef) else to
+        return self.apply(lambda d: d.attach(type_name, port, to, twist=twist, module_id=module_id),
+                          f"attach {type_name} port {port} to {to}")
+
+    def connect(self, a, b, *, twist: int = 0) -> Design:
+        a = PortRef(*a) if not isinstance(a, PortRef) else a
+        b = PortRef(*b) if not isinstance(b, PortRef) else b
+        return self.apply(lambda d: d.connect(a, b, twist=twist), f"connect {a} to {b}")
+
+    def removal_plan(self, module_id: str) -> list[str]:
+        return self._design.removal_plan(module_id)
+
+    def remove(self, module_id: str) -> Design:
+        return self.apply(lambda d: d.remove(module_id), f"remove {module_id}")
+
+    def set_joint_values(self, values: Mapping[str, float], *, origin: object = None) -> Design:
+        values = dict(values)
+        return self.apply(lambda d: d.set_joint_values(values), "move joints", kind="pose", origin=origin,
+                          axes=tuple(values))
+
+    def reset_pose(self) -> Design:
+        self._coalesce_pose = False
+        return self.apply(lambda d: d.set_joint_values({n: 0.0 for n in d.layout.axis_names}), "reset pose", kind="pose")
+
+    def random_pose(self, rng: np.random.Generator | None = None) -> Design:
+        rng = rng or np.random.default_rng()
+        self._coalesce_pose = False
+
+        def edit(d: Design) -> Design:
+            lim = d.axis_limits()
+            q = rng.uniform(lim[:, 0], lim[:, 1]) if d.n_axes else np.zeros(0)
+            if any(not c.rigid for c in model_of(d).chords):
+                # Closed chains: drive only the axes off the loops.
+                loop_axes = {a for c in model_of(d).chords for a in c.axes}
+                free = [i for i in range(d.n_axes) if i not in loop_axes]
+                return d.set_joint_values({d.layout.axis_names[i]: float(q[i]) for i in free})
+            return d.with_q_vector(q)
+
+        return self.apply(edit, "random pose", kind="pose")
+
+    def replace(self, design: Design, description: str) -> Design:
+        """Install a whole new design (open a file or an example); undoable."""
+        return self.apply(lambda _d: design, description)
+
+    def load_bytes(self, content: bytes, name: str) -> Design:
+        """Open an uploaded design or AIM JSON file; a bad one changes nothing."""
+        d = load(content, name, catalog=self.catalog)
+        return self.replace(d, f"open {name}")
+
+    def load_path(self, path: str | Path) -> Design:
+        d = load(Path(path), catalog=self.catalog)
+        return self.replace(d, f"open {Path(path).name}")
+
+    def undo(self) -> Design:
+        with self._lock:
+            if not self._undo:
+                raise EditError("nothing to undo")
+            before, desc = self._undo.pop()
+            self._redo.append((self._design, desc))
+            self._design = before
+            self._coalesce_pose = False
+            self._changed(Change(before, "structure", f"undo {desc}"))
+            return before
+
+    def redo(self) -> Design:
+        with self._lock:
+            if not self._redo:
+                raise EditError("nothing to redo")
+            after, desc = self._redo.pop()
+            self._undo.append((self._design, desc))
+            self._design = after
+            self._coalesce_pose = False
+            self._changed(Change(after, "structure", f"redo {desc}"))
+            return after
+
+    def end_drag(self) -> None:
+        """The next joint move starts a new undo step."""
+        self._coalesce_pose = False
+
+    # -------------------------------------------------------- files out
+    def design_json(self) -> str:
+        return dumps(design_document(self._design, title=self.title))
+
+    def aim_json(self) -> str:
+        return dumps(aim_document(self._design, title=self.title))
+
+    def urdf(self) -> str:
+        from .core._urdf import export_urdf
+
+        return export_urdf(self._design).xml
+
+    # --------------------------------------------------------- autosave
+    def _schedule_save(self, immediate: bool) -> None:
+        if self.autosave_path is None:
+            return
+        if immediate or self._pose_save_interval <= 0:
+            if self._save_timer is not None:
+                self._save_timer.cancel()
+                self._save_timer = None
+            self.save_now()
+            return
+        if self._save_timer is None:
+            t = threading.Timer(self._pose_save_interval, self._timer_save)
+            t.daemon = True
+            self._save_timer = t
+            t.start()
+
+    def _timer_save(self) -> None:
+        with self._lock:
+            self._save_timer = None
+            self.save_now()
+
+    def save_now(self) -> None:
+        """Write the design to the autosave file atomically (temp file + rename)."""
+        if self.autosave_path is None:
+            return
+        with self._lock:
+            text = self.design_json()
+            path = self.autosave_path
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=".autosave-", suffix=".json", dir=path.parent)
+            try:
+                with os.fdopen(fd, "w") as f:
+                    f.write(text)
+                    f.flush()
+                    os.fsync(f.fileno())
+                os.replace(tmp, path)
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+
+    def flush(self) -> None:
+        """Write any pending (throttled) autosave now."""
+        with self._lock:
+            if self._save_timer is not None:
+                self._save_timer.cancel()
+                self._save_timer = None
+            self.save_now()
+
+    @classmethod
+    def restore_or(cls, fallback: Callable[[], Design], *, autosave: str | Path | None, catalog: Catalog | None = None,
+                   log=print, **kw) -> "Session":
+        """A session on the autosaved design if there is a readable one, else on ``fallback()``.
+
+        An autosave file that cannot be read is kept aside (renamed with a
+        ``.unreadable-<time>`` suffix), never overwritten silently.
+        """
+        design = None
+        if autosave is not None and Path(autosave).exists():
+            try:
+                design = load(Path(autosave), catalog=catalog)
+                log(f"restored the autosaved design from {autosave}")
+            except DesignerError as e:
+                aside = Path(f"{autosave}.unreadable-{time.strftime('%Y%m%d-%H%M%S')}")
+                os.replace(autosave, aside)
+                log(f"the autosave file could not be read ({e}); kept it as {aside}")
+        s = cls(design if design is not None else fallback(), catalog=catalog, autosave=autosave, **kw)
+        s.save_now()
+        return s

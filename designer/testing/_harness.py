@@ -1,0 +1,290 @@
+"""A test harness for the web designer, for our tests and for users' own.
+
+``DesignerHarness`` starts a designer in-process on a free port (with its
+autosave in a temporary folder unless told otherwise) and opens browser-like
+connections to it over viser's own websocket protocol. ``DesignerPage``
+wraps one connection with the designer's vocabulary: click a port, attach a
+module, move a slider, press a button, upload and download files, and read
+back what the page shows: scene nodes and their poses, the AIM table, the
+metrics, messages. Example::
+
+    from designer.testing import DesignerHarness
+
+    with DesignerHarness() as h:          # starts on the embedded default design
+        page = h.page()
+        page.open_example("fig4_two_chain")
+        page.click_port("m2", 1)
+        page.attach("robmat", port=1, twist=0)
+        assert page.aim().matrix.shape == (6, 5)
+        assert page.metrics()["modules"] == 3
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core import Design
+from ._client import ViserTestClient
+
+
+@dataclass(frozen=True)
+class PageAim:
+    """The AIM as the page's table shows it."""
+
+    joint_labels: tuple[str, ...]
+    link_labels: tuple[str, ...]
+    link_types: tuple[str, ...]
+    joint_types: tuple[str, ...]
+    matrix: np.ndarray
+
+
+def parse_aim_markdown(md: str) -> PageAim:
+    rows = [l for l in md.splitlines() if l.startswith("|")]
+    if len(rows) < 3:
+        raise LookupError("no AIM table on the page")
+    cells = [[c.strip() for c in r.strip().strip("|").split("|")] for r in rows]
+    head = cells[0][1:-1]
+    body = [r for r in cells[2:] if r[0] != "**type**"]
+    types_row = next(r for r in cells[2:] if r[0] == "**type**")
+    return PageAim(
+        joint_labels=tuple(head),
+        link_labels=tuple(r[0].strip("*") for r in body),
+        link_types=tuple(r[-1] for r in body),
+        joint_types=tuple(types_row[1:-1]),
+        matrix=np.array([[int(x) for x in r[1:-1]] for r in body], dtype=int).reshape(len(body), len(head)),
+    )
+
+
+def parse_metrics_markdown(md: str) -> dict[str, str]:
+    out = {}
+    for line in md.splitlines():
+        m = re.match(r"^\|\s*([a-z_]+)\s*\|\s*(.*?)\s*\|$", line)
+        if m and m.group(1) != "metric":
+            out[m.group(1)] = m.group(2)
+    return out
+
+
+class DesignerPage:
+    """One browser tab on the designer, driven over the websocket."""
+
+    def __init__(self, harness: "DesignerHarness", client: ViserTestClient):
+        self.harness = harness
+        self.client = client
+        self.timeout = harness.timeout
+        # Wait until our panel exists (the server builds it on connect).
+        self.client.wait_for(lambda: self.client.gui_by_label("Attach", type="button"), timeout=self.timeout)
+        self.client.wait_for(lambda: self._aim_md(), timeout=self.timeout)
+        self.harness.settle(self)
+
+    # --------------------------------------------------------- reading
+    def _md_starting(self, prefix: str) -> str | None:
+        for md in self.client.markdown_contents():
+            if md.startswith(prefix):
+                return md
+        return None
+
+    def _aim_md(self) -> str | None:
+        return self._md_starting("**AIM**") or self._md_starting("*empty design*")
+
+    def aim(self) -> PageAim:
+        """The AIM table the page shows."""
+        md = self._aim_md()
+        if md is None:
+            raise LookupError("no AIM on the page")
+        return parse_aim_markdown(md)
+
+    def metrics(self) -> dict[str, Any]:
+        """The metrics panel, numbers as ints where they are numbers."""
+        md = self._md_starting("| metric | value |")
+        if md is None:
+            raise LookupError("no metrics panel on the page")
+        out: dict[str, Any] = {}
+        for k, v in parse_metrics_markdown(md).items():
+            out[k] = int(v) if re.fullmatch(r"-?\d+", v) else v
+        return out
+
+    def graph_svg(self) -> str:
+        """The kinematic graph picture (SVG) the page shows."""
+
+        def find():
+            for el in self.client.gui_elements():
+                if el.kind == "html" and "kinematic-graph" in (el.content or ""):
+                    return el.content
+            raise LookupError("no graph picture on the page")
+
+        return self.client.wait_for(find, timeout=self.timeout)
+
+    def status(self) -> str:
+        return self._md_starting("**Modular Designer**") or ""
+
+    def selection_text(self) -> str:
+        for md in self.client.markdown_contents():
+            if md.startswith("Selected") or md.startswith("Nothing selected") or md.startswith("The design is empty"):
+                return md
+        return ""
+
+    def messages(self) -> list[str]:
+        """Bodies of the notifications the page shows (newest last)."""
+        return [n.body for n in self.client.notifications]
+
+    def errors(self) -> list[str]:
+        return [n.body for n in self.client.notifications if n.title == "Refused"]
+
+    def link_nodes(self) -> list[str]:
+        """Scene names of link frames (``/design/<module>/<link>``)."""
+        return [n for n in self.client.scene_names("/design") if n.count("/") == 3]
+
+    def link_pose(self, module: str, link: str) -> np.ndarray:
+        return self.client.world_transform(f"/design/{module}/{link}")
+
+    def free_port_markers(self) -> list[tuple[str, int]]:
+        out = []
+        for n in self.client.scene_names("/design"):
+            m = re.fullmatch(r"/design/([^/]+)/([^/]+)/port(\d+)", n)
+            if m and self.client.scene_node(n).owner == "":
+                out.append((m.group(1), int(m.group(3))))
+        return sorted(out)
+
+    def slider_degrees(self, axis: str) -> float:
+        return float(self.client.gui_by_label(axis, type="slider").value)
+
+    # --------------------------------------------------------- actions
+    def _acks(self) -> int:
+        for el in self.client.gui_elements("markdown"):
+            c = el.content or ""
+            if c.startswith("ack "):
+                return int(c[4:])
+        raise LookupError("the page has no event counter")
+
+    def _do(self, action) -> None:
+        """Send an action and wait until the server has handled it (its event
+        counter moves), so that what the page shows afterwards reflects it."""
+        n = self._acks()
+        action()
+        self.client.wait_for(lambda: self._acks() > n, timeout=self.timeout,
+                             message="the server did not acknowledge the action")
+        # viser sends shared-scene and per-browser messages in two streams;
+        # the rest of what the action caused follows the acknowledgement
+        # within a few frames.
+        self.client.wait_idle(quiet=0.1, timeout=self.timeout)
+
+    def press(self, label: str) -> None:
+        self._do(lambda: self.client.click_button(label))
+
+    def choose(self, label: str, value: Any) -> None:
+        el = self.client.gui_by_label(label)
+        if el.value == str(value):
+            return
+        self._do(lambda: self.client.set_gui_value(label, str(value)))
+
+    def click_port(self, module: str, port: int) -> None:
+        name = next((n for n in self.client.scene_names(f"/design/{module}") if n.endswith(f"/port{port}")), None)
+        if name is None:
+            raise LookupError(f"no free port marker {module}:{port} on the page (free: {self.free_port_markers()})")
+        self._do(lambda: self.client.click_scene_node(name))
+
+    def click_module(self, module: str) -> None:
+        name = next(n for n in self.client.scene_names(f"/design/{module}") if n.endswith("/mesh"))
+        self._do(lambda: self.client.click_scene_node(name))
+
+    def attach(self, type_name: str, port: int, twist: int = 0) -> None:
+        """Attach a new module of ``type_name`` by ``port`` at the selected free port."""
+        self.choose("Module type", type_name)
+        try:
+            self.client.wait_for(lambda: str(port) in self.client.gui_by_label("Its port").props.get("options", ()),
+                                 timeout=min(self.timeout, 3.0))
+        except TimeoutError:
+            offered = self.client.gui_by_label("Its port").props.get("options", ())
+            raise LookupError(f"the page offers no port {port} for {type_name} (offered: {', '.join(offered)})") from None
+        self.choose("Its port", port)
+        self.choose("Twist (quarter turns)", twist)
+        self.press("Attach")
+
+    def connect_selected(self, twist: int = 0) -> None:
+        self.choose("Twist (quarter turns)", twist)
+        self.press("Connect selected ports")
+
+    def remove_selected(self, confirm: bool = True) -> str:
+        """Press remove; returns the confirmation text, then confirms or cancels."""
+        self.press("Remove selected module")
+        self.client.wait_for(lambda: any(m.startswith("Remove **") for m in self.client.markdown_contents()),
+                             timeout=self.timeout)
+        text = next(m for m in self.client.markdown_contents() if m.startswith("Remove **"))
+        self.press("Remove" if confirm else "Cancel")
+        return text
+
+    def move_slider(self, axis: str, degrees: float) -> None:
+        el = self.client.gui_by_label(axis, type="slider")
+        if float(el.value) == float(degrees):
+            return
+        self._do(lambda: self.client.set_gui_value(el, float(degrees)))
+
+    def upload(self, filename: str, content: bytes) -> None:
+        self._do(lambda: self.client.upload_file("Open file (design or AIM JSON)", filename, content))
+
+    def download(self, button: str) -> bytes:
+        n = len(self.client.downloads)
+        self.press(button)
+        self.client.wait_for(lambda: len(self.client.downloads) > n, timeout=self.timeout)
+        return self.client.downloads[-1].content
+
+    def open_example(self, name: str) -> None:
+        self.choose("Example", name)
+        self.press("Open example")
+
+
+class DesignerHarness:
+    """Start a designer in-process and connect pages to it."""
+
+    def __init__(self, design: Design | None = None, *, autosave: str | Path | None = None, timeout: float = 10.0,
+                 examples_dir: Path | None = None):
+        from ..app import DesignerApp
+        from ..examples import EXAMPLES_DIR, default_design
+        from ..session import Session
+
+        self._tmp = tempfile.TemporaryDirectory(prefix="designer-harness-")
+        self.autosave = Path(autosave) if autosave else Path(self._tmp.name) / "autosave.json"
+        self.session = Session(design if design is not None else default_design(), autosave=self.autosave)
+        self.app = DesignerApp(self.session, host="127.0.0.1", port=0,
+                               examples_dir=examples_dir or EXAMPLES_DIR)
+        self.timeout = timeout
+        self._pages: list[DesignerPage] = []
+
+    @property
+    def port(self) -> int:
+        return self.app.port
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}/"
+
+    def page(self) -> DesignerPage:
+        """A new browser-like connection with its own selection."""
+        c = ViserTestClient.connect(self.port, timeout=self.timeout)
+        p = DesignerPage(self, c)
+        self._pages.append(p)
+        return p
+
+    def settle(self, page: DesignerPage | None = None, quiet: float = 0.15) -> None:
+        """Wait until the server has handled what was sent and the page is quiet."""
+        for p in [page] if page else self._pages:
+            p.client.wait_idle(quiet=quiet, timeout=self.timeout)
+
+    def close(self) -> None:
+        for p in self._pages:
+            p.client.close()
+        self.app.stop()
+        self._tmp.cleanup()
+
+    def __enter__(self) -> "DesignerHarness":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

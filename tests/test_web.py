@@ -1,0 +1,243 @@
+"""The web designer, driven through designer.testing as a browser would."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from designer.core import Design, LinkRef, build_aim, load, model_of
+from designer.examples import fig3b_ring
+from designer.testing import DesignerHarness, ViserTestClient
+
+from .test_aim import aim_graph, paper_graph, same_up_to_renumbering
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def harness():
+    with DesignerHarness() as h:
+        yield h
+
+
+def page_aim_is_paper(page) -> bool:
+    a = page.aim()
+    return same_up_to_renumbering(aim_graph(a.matrix, a.link_types, a.joint_types), paper_graph())
+
+
+def test_opens_on_default_design_with_paper_aim(harness):
+    page = harness.page()
+    assert page_aim_is_paper(page)
+    assert page.aim().joint_types == ("s", "c", "s", "c", "s", "c", "c", "s")
+    assert len(page.link_nodes()) == 8
+    m = page.metrics()
+    assert m["modules"] == 4 and m["loops"] == 1 and m["complexity"] == 16
+    svg = page.graph_svg()
+    assert svg.count("data-link=") == 8 and svg.count("data-joint=") == 4 + 2 * 4  # s: one line, c: two
+    # Scene poses are the design's forward kinematics.
+    d = harness.session.design
+    model = model_of(d)
+    P = model.fk(d.q_vector())
+    for i, l in enumerate(model.links):
+        name = f"/design/{l.module}/{d.type_of(l.module).links[l.index].name}"
+        assert np.allclose(page.client.world_transform(name), P[i], atol=1e-5)
+
+
+def test_build_fig3b_port_by_port_in_the_page():
+    with DesignerHarness(Design()) as h:
+        page = h.page()
+        assert "empty" in page.selection_text()
+        page.choose("Module type", "robmat")
+        page.press("Place as new molecule")
+        page.click_port("m1", 4); page.attach("robmat", 4)
+        page.click_port("m1", 6); page.attach("robmat", 5)
+        page.click_port("m3", 4); page.attach("robmat", 1, twist=2)
+        assert page.errors() == []
+        # A closing connection with the wrong twist is refused, with why, and nothing changes.
+        page.click_port("m2", 5); page.click_port("m4", 2)
+        before = h.session.design
+        page.connect_selected(twist=0)
+        assert page.errors() and "twist 2 would close it" in page.errors()[-1]
+        assert h.session.design == before
+        page.connect_selected(twist=2)
+        assert page_aim_is_paper(page)
+        assert page.metrics()["loops"] == 1
+        assert ("m2", 5) not in page.free_port_markers() and ("m4", 2) not in page.free_port_markers()
+
+
+def test_refusals_show_in_page_and_change_nothing(harness):
+    page = harness.page()
+    before = harness.session.design
+    page.press("Attach")  # nothing selected
+    assert "select a free port first" in page.errors()[-1]
+    page.press("Connect selected ports")
+    assert "select two free ports" in page.errors()[-1]
+    page.upload("broken.json", b"{not json")
+    assert "broken.json: not valid JSON" in page.errors()[-1]
+    page.upload("bad.json", json.dumps({"format": "modular-designer/design", "version": 1,
+                                        "modules": [{"id": "a", "type": "nope"}]}).encode())
+    assert "unknown module type 'nope'" in page.errors()[-1]
+    assert harness.session.design == before
+    assert page_aim_is_paper(page)
+
+
+def test_slider_moves_the_robot_live(harness):
+    page = harness.page()
+    page.open_example("fig4_two_chain")
+    name = "/design/m1/end"
+    T0 = page.client.world_transform(name)
+    page.move_slider("J1_q1", 30.0)
+    T1 = page.client.world_transform(name)
+    d = harness.session.design
+    assert np.isclose(d.q_vector()[0], np.radians(30.0))
+    model = model_of(d)
+    assert np.allclose(T1, model.fk(d.q_vector())[model.index[LinkRef("m1", 1)]], atol=1e-5)
+    assert not np.allclose(T0, T1)
+    page.press("Reset pose")
+    assert np.allclose(page.client.world_transform(name), T0, atol=1e-5)
+    assert page.slider_degrees("J1_q1") == 0.0
+
+
+def test_two_browsers_share_the_design_but_not_the_selection(harness):
+    a, b = harness.page(), harness.page()
+    a.open_example("fig4_two_chain")
+    harness.settle()
+    b.client.wait_for(lambda: b.aim().matrix.shape == (4, 3))
+    a.click_port("m2", 1)
+    assert "m2:1" in a.selection_text() and "m2:1" not in b.selection_text()
+    a.attach("robmat", 1)
+    b.client.wait_for(lambda: b.aim().matrix.shape == (6, 5))
+    assert len(b.link_nodes()) == 6
+    b.move_slider("J1_q2", -20.0)
+    a.client.wait_for(lambda: abs(a.slider_degrees("J1_q2") + 20.0) < 1e-6)
+
+
+def test_concurrent_slider_moves_keep_the_session_consistent(harness):
+    pages = [harness.page() for _ in range(3)]
+    pages[0].open_example("fig4_four_chain")
+    harness.settle()
+    axes = ["J1_q1", "J3_q3", "J5_q1"]
+
+    def drag(p, axis):
+        for v in np.linspace(-40, 40, 15):
+            p.client.set_gui_value(p.client.gui_by_label(axis, type="slider"), float(v))
+
+    ts = [threading.Thread(target=drag, args=(p, ax)) for p, ax in zip(pages, axes)]
+    [t.start() for t in ts]
+    [t.join() for t in ts]
+
+    def final_pose_reached():
+        d = harness.session.design
+        q = dict(zip(d.layout.axis_names, np.degrees(d.q_vector())))
+        return all(np.isclose(q[ax], 40.0) for ax in axes)
+
+    # Events are handled on a thread pool, possibly out of order; the last
+    # value each browser sent must win.
+    deadline = time.monotonic() + 10
+    while not final_pose_reached() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    d = harness.session.design
+    q = dict(zip(d.layout.axis_names, np.degrees(d.q_vector())))
+    assert final_pose_reached(), {ax: q[ax] for ax in axes}
+    for p in pages:  # every page shows the final pose
+        p.client.wait_for(lambda c: all(abs(float(c.gui_by_label(ax, type="slider").value) - 40.0) < 1e-6
+                                        for ax in axes))
+
+
+def test_undo_redo_every_edit(harness):
+    page = harness.page()
+    page.open_example("fig4_two_chain")
+    page.click_port("m2", 1)
+    page.attach("tool", 1)
+    assert page.metrics()["modules"] == 3
+    page.press("Undo")
+    assert page.metrics()["modules"] == 2
+    page.press("Redo")
+    assert page.metrics()["modules"] == 3
+    page.press("Undo"); page.press("Undo")
+    assert page_aim_is_paper(page)  # back to the default design
+
+
+def test_remove_says_what_floats_away(harness):
+    page = harness.page()
+    page.open_example("fig4_four_chain")
+    page.click_module("m2")
+    text = page.remove_selected(confirm=False)
+    assert "m2" in text and "m3, m4" in text
+    assert page.metrics()["modules"] == 4  # cancelled
+    page.click_module("m2")
+    page.remove_selected(confirm=True)
+    assert page.metrics()["modules"] == 1
+
+
+def test_files_download_and_upload_round_trip(harness):
+    page = harness.page()
+    page.open_example("fig5_platforms")
+    aim = page.download("Download AIM JSON")
+    assert load(aim, "dl") == harness.session.design
+    urdf = page.download("Download URDF")
+    assert urdf.startswith(b"<?xml") or b"<robot" in urdf[:400]
+    page.open_example("fig4_two_chain")
+    page.upload("mine.aim.json", aim)
+    assert page.metrics()["modules"] == 9
+
+
+def test_closed_chain_sliders_follow_the_closure():
+    d = Design().place("robmat").attach("robmat", 1, ("m1", 1)).attach("robmat", 1, ("m1", 4))
+    d = d.connect(("m2", 4), ("m3", 4))
+    with DesignerHarness(d) as h:
+        page = h.page()
+        page.move_slider("J1_q1", 10.0)
+        design = h.session.design
+        m = model_of(design)
+        assert np.linalg.norm(m.closure_residual(m.fk(design.q_vector()))) < 1e-6
+        assert np.isclose(np.degrees(design.q_vector()[0]), 10.0)
+        # Other loop axes moved, and the page shows them.
+        others = [n for n in design.layout.axis_names if n != "J1_q1"]
+        moved = [n for n in others if abs(page.slider_degrees(n)) > 1e-3]
+        assert moved
+
+
+def test_autosave_survives_a_killed_server(tmp_path):
+    autosave = tmp_path / "autosave.json"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cmd = [sys.executable, "-m", "designer.cli", "serve", "--port", "0", "--autosave", str(autosave)]
+
+    def start():
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        port = None
+        lines = []
+        for line in p.stdout:
+            lines.append(line)
+            if "running at" in line:
+                port = int(line.rsplit(":", 1)[1].strip("/\n "))
+                break
+        assert port, "".join(lines)
+        return p, port, lines
+
+    p, port, lines = start()
+    try:
+        assert any(str(autosave) in l for l in lines) or str(autosave) in p.stdout.readline()
+        with ViserTestClient.connect(port) as c:
+            c.wait_for(lambda: c.gui_by_label("Example"))
+            c.set_gui_value("Example", "fig4_six_chain")
+            c.click_button("Open example")
+            c.wait_for(lambda: json.loads(autosave.read_text())["modules"].__len__() == 6, timeout=10)
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+    p, port, lines = start()
+    try:
+        with ViserTestClient.connect(port) as c:
+            c.wait_for(lambda: any(m.startswith("**AIM** (12 links") for m in c.markdown_contents()), timeout=10)
+        assert any("restored" in l for l in lines)
+    finally:
+        p.terminate()
+        p.wait()
