@@ -27,6 +27,8 @@ from .core._aim import design_from_aim_data
 from .core._io import _load_json
 from .core._errors import FileFormatError
 
+MESH_DIR = Path(__file__).resolve().parent.parent / "static_meshes"
+
 
 def _load(path: str, catalog_path: str | None = None):
     cat = None
@@ -105,9 +107,16 @@ def cmd_fk(a) -> int:
 def cmd_export_urdf(a) -> int:
     from .core._urdf import export_urdf
 
+    import os
+
     d = _load(a.file, a.catalog)
-    res = export_urdf(d)
-    Path(a.output).write_text(res.xml)
+    out = Path(a.output)
+    if a.mesh_dir:
+        mesh_dir = a.mesh_dir
+    else:  # the repository's static_meshes/, as seen from where the URDF is written
+        mesh_dir = os.path.relpath(MESH_DIR, out.resolve().parent)
+    res = export_urdf(d, mesh_dir=mesh_dir)
+    out.write_text(res.xml)
     print(f"wrote {a.output}")
     for cut in res.cut_connections:
         print(f"loop cut at connector {cut}", file=sys.stderr)
@@ -181,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--q", metavar="VALUES.json", help="JSON object mapping joint-axis names (J3_q2) to radians")
     sp = add("export-urdf", cmd_export_urdf, "export the design as URDF (loops cut at a connector)")
     sp.add_argument("-o", "--output", required=True, metavar="OUT.urdf")
+    sp.add_argument("--mesh-dir", help="folder the URDF names for its meshes (default: static_meshes/ relative to OUT)")
     sp = add("workspace", cmd_workspace, "sample the reachable positions of an end-effector")
     sp.add_argument("--samples", type=int, required=True)
     sp.add_argument("--tool", metavar="LINK", help="link label (default: the last end-effector)")

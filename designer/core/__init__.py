@@ -11,6 +11,10 @@ from ._graph import kinematic_graph, metrics, module_graph, repeated_pattern
 from ._io import design_document, design_to_dict, dumps, load
 from ._kinematics import KinematicModel, compile_design, forward_kinematics_design, model_of, solve_closure
 from ._tolerance import Tolerance, tol
+from ._jacobian import body_jacobian, link_manipulability, manipulability, point_jacobian, space_jacobian
+from ._ik import IKResult, solve_ik
+from ._workspace import Workspace, sample_workspace, write_ply
+from ._urdf import CutConnection, UrdfExport, export_urdf
 
 __all__ = [
     "AIM", "Catalog", "CatalogError", "CatalogFile", "Connection", "Design", "DesignerError", "EditError",
@@ -19,4 +23,6 @@ __all__ = [
     "design_document", "design_from_aim_data", "design_to_dict", "dumps", "forward_kinematics_design",
     "kinematic_graph", "load", "load_catalog_file", "metrics", "model_of", "module_graph", "paper_fig3b_aim",
     "parse_module_type", "repeated_pattern", "solve_closure", "tol",
+    "body_jacobian", "link_manipulability", "manipulability", "point_jacobian", "space_jacobian",
+    "IKResult", "solve_ik", "Workspace", "sample_workspace", "write_ply", "CutConnection", "UrdfExport", "export_urdf",
 ]

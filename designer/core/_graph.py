@@ -12,6 +12,11 @@ Metrics (docs/metrics.md gives the definitions):
 - ``dof``: sum of joint freedoms f_i (s = 3, r = p = 1, c = 0);
 - ``loops``: independent cycles M - N + C (C molecules);
 - ``mobility_gruebler``: Gruebler-Kutzbach, dof - 6 * loops;
+- ``rigid_loops``: loops that hold only rigid links (connectors between
+  links of one rigid body, like the paper's Fig. 3(b) ring);
+- ``mobility_effective``: dof - 6 * (loops - rigid_loops). A rigid loop
+  that closes is a geometric fact of the assembly and removes no freedom,
+  so Gruebler's count, which charges it 6, is the lower figure;
 - ``complexity``: the paper's measure N + M;
 - ``longest_chain``: links on the longest root-to-leaf path (shortest paths
   from each molecule's root link, longest over leaves);
@@ -108,6 +113,9 @@ def metrics(design: Design, *, pattern_budget: int = 20000) -> dict[str, Any]:
     for comp in nx.connected_components(s):
         if len(comp) > 1:
             diameter = max(diameter, nx.diameter(s.subgraph(comp)))
+    from ._kinematics import model_of
+
+    rigid_loops = sum(1 for c in model_of(design).chords if c.rigid) if design.modules else 0
     return {
         "modules": len(design.modules),
         "links": N,
@@ -116,6 +124,8 @@ def metrics(design: Design, *, pattern_budget: int = 20000) -> dict[str, Any]:
         "dof": dof,
         "loops": loops,
         "mobility_gruebler": dof - 6 * loops,
+        "rigid_loops": rigid_loops,
+        "mobility_effective": dof - 6 * (loops - rigid_loops),
         "complexity": N + M,
         "longest_chain": longest,
         "diameter": diameter,

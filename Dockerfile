@@ -1,0 +1,18 @@
+# Modular Designer: the web designer with the paper's examples.
+#   docker build -t modular-designer .
+#   docker run --rm -p 8080:8080 -v designer-data:/data modular-designer
+# then open http://localhost:8080/ ; the design autosaves to /data/autosave.json.
+FROM python:3.11-slim
+
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY designer ./designer
+COPY static_meshes ./static_meshes
+COPY examples ./examples
+COPY schemas ./schemas
+# Editable install: the package finds static_meshes/ and examples/ beside it.
+RUN pip install --no-cache-dir -e .
+
+VOLUME /data
+EXPOSE 8080
+CMD ["designer", "serve", "--host", "0.0.0.0", "--port", "8080", "--examples", "/app/examples", "--autosave", "/data/autosave.json"]

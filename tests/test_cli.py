@@ -1,0 +1,110 @@
+"""The command line: names other programs rely on, and no tracebacks on bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from designer.cli import main
+from designer.core import load
+
+ROOT = Path(__file__).resolve().parent.parent
+EX = ROOT / "examples"
+
+
+def run(*args, cwd=None):
+    p = subprocess.run([sys.executable, "-m", "designer.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_aim_prints_the_paper_layout(capsys):
+    assert main(["aim", str(EX / "fig3b_ring.json")]) == 0
+    out = capsys.readouterr().out
+    assert "AIM =" in out and out.splitlines()[0].split() == [f"J{i}" for i in range(1, 9)]
+
+
+def test_aim_json_and_import_aim_round_trip(tmp_path, capsys):
+    assert main(["aim", str(EX / "fig5_platforms.json"), "--json"]) == 0
+    aim = tmp_path / "a.json"
+    aim.write_text(capsys.readouterr().out)
+    out = tmp_path / "d.json"
+    assert main(["import-aim", str(aim), "-o", str(out)]) == 0
+    assert load(out) == load(EX / "fig5_platforms.json")
+
+
+def test_import_bare_aim_with_module_type(tmp_path):
+    out = tmp_path / "ring.json"
+    code, _, err = run("import-aim", EX / "fig3b_bare_aim.json", "-o", out, "--module-type", "robmat_seed")
+    assert code == 0, err
+    d = load(out)
+    assert {m.type for m in d.modules} == {"robmat_seed"} and len(d.connections) == 4
+
+
+def test_metrics_is_one_json_object(capsys):
+    assert main(["metrics", str(EX / "fig4_six_chain.json")]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["modules"] == 6 and m["repeated_pattern"]["copies"] == 3
+
+
+@pytest.mark.parametrize("content, where", [
+    ("{nope", "not valid JSON"),
+    ('{"format": "modular-designer/design", "version": 1, "modules": [{"id": "a"}]}', "at modules.0.type"),
+    ('{"format": "modular-designer/design", "version": 1, "modules": [{"id": "a", "type": "robmat"}, '
+     '{"id": "b", "type": "robmat"}], "connections": [{"a": {"module": "a", "port": 4}, "b": {"module": "b", "port": 9}}]}',
+     "at connections.0: module type robmat has no port 9"),
+    ('[1, 2]', "expected a JSON object"),
+])
+def test_validate_names_what_is_wrong_without_traceback(tmp_path, content, where):
+    f = tmp_path / "bad.json"
+    f.write_text(content)
+    code, out, err = run("validate", f)
+    assert code == 2 and where in err and str(f) in err and "Traceback" not in err
+
+
+def test_validate_ok_and_missing_file(tmp_path):
+    code, out, _ = run("validate", EX / "fig3b_ring.json")
+    assert code == 0 and "valid design" in out
+    code, _, err = run("metrics", tmp_path / "missing.json")
+    assert code == 2 and "cannot read" in err and "Traceback" not in err
+
+
+def test_fk_with_q_file(tmp_path, capsys):
+    q = tmp_path / "q.json"
+    q.write_text(json.dumps({"J1_q1": 0.3}))
+    assert main(["fk", str(EX / "fig4_two_chain.json"), "--q", str(q)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["axes"]["J1_q1"] == 0.3
+    L2 = next(l for l in out["links"] if l["label"] == "L2")
+    assert L2["module"] == "m1" and L2["role"] == "end" and np.asarray(L2["T_world_link"]).shape == (4, 4)
+    q.write_text(json.dumps({"J9_q1": 0.3}))
+    code, _, err = run("fk", EX / "fig4_two_chain.json", "--q", q)
+    assert code == 2 and "unknown joint axis 'J9_q1'" in err
+
+
+def test_export_urdf_and_workspace(tmp_path):
+    out = tmp_path / "ring.urdf"
+    code, _, err = run("export-urdf", EX / "fig3b_ring.json", "-o", out)
+    assert code == 0 and "<robot" in out.read_text() and "cut" in err.lower()
+    import yourdfpy
+
+    u = yourdfpy.URDF.load(str(out), load_meshes=True)  # mesh paths resolve from wherever the file is
+    assert len(u.scene.geometry) > 0
+    ply = tmp_path / "c.ply"
+    code, stdout, err = run("workspace", EX / "fig4_two_chain.json", "--samples", "500", "-o", ply)
+    assert code == 0, err
+    s = json.loads(stdout)
+    assert s["link"] == "L3" and ply.exists()
+
+
+def test_core_imports_no_viser():
+    """The pure core (and the session) must not pull in the web layer."""
+    code = ("import sys, designer.core, designer.session, designer.examples, designer.cli; "
+            "bad = [m for m in sys.modules if m == 'viser' or m.startswith('viser.')]; "
+            "assert not bad, bad")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+    for path in (ROOT / "designer" / "core").rglob("*.py"):
+        text = path.read_text()
+        assert "import viser" not in text and "from viser" not in text, path
