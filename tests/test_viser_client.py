@@ -252,8 +252,10 @@ def test_client_scoped_node_shadows_server_node(app: App, client: ViserTestClien
     app.box.position = (0.0, 0.0, 3.0)
     private.remove()
     # ...which reappears, with its up-to-date pose, when the private one goes.
-    client.wait_for(lambda: client.scene_node("/target").type == "BoxMessage", timeout=3.0)
-    np.testing.assert_allclose(client.world_position("/target"), [0.0, 0.0, 3.0])
+    # (Shared-scene and per-client messages travel in two streams, so the
+    # removal and the pose update may arrive in either order.)
+    client.wait_for(lambda: client.scene_node("/target").type == "BoxMessage"
+                    and np.allclose(client.world_position("/target"), [0.0, 0.0, 3.0]), timeout=3.0)
 
 
 def test_lookup_errors_are_helpful(client: ViserTestClient) -> None:
