@@ -88,6 +88,18 @@ def _simple(g: nx.MultiGraph) -> nx.Graph:
     return s
 
 
+def _diameter(s: nx.Graph, comp: set) -> int:
+    """Graph diameter of one component: two breadth-first sweeps (exact on a
+    tree), all-pairs eccentricity only when the component has cycles."""
+    if len(comp) < 2:
+        return 0
+    sub = nx.Graph(s.subgraph(comp))  # a copy: far faster to walk than a view
+    if sub.number_of_edges() == len(comp) - 1:
+        far = max(nx.single_source_shortest_path_length(sub, next(iter(comp))).items(), key=lambda kv: kv[1])[0]
+        return max(nx.single_source_shortest_path_length(sub, far).values())
+    return nx.diameter(sub)
+
+
 def metrics(design: Design, *, pattern_budget: int = 20000) -> dict[str, Any]:
     g = kinematic_graph(design)
     lay = design.layout
@@ -109,10 +121,7 @@ def metrics(design: Design, *, pattern_budget: int = 20000) -> dict[str, Any]:
         dist = nx.single_source_shortest_path_length(s, r)
         ends = [n for n in dist if n in end_effectors] or list(dist)
         longest = max(longest, 1 + max(dist[n] for n in ends))
-    diameter = 0
-    for comp in nx.connected_components(s):
-        if len(comp) > 1:
-            diameter = max(diameter, nx.diameter(s.subgraph(comp)))
+    diameter = max((_diameter(s, comp) for comp in nx.connected_components(s)), default=0)
     from ._kinematics import model_of
 
     rigid_loops = sum(1 for c in model_of(design).chords if c.rigid) if design.modules else 0
