@@ -17,4 +17,5 @@ if ! command -v chromium >/dev/null 2>&1; then
 fi
 
 python3 -m pip install -q -e '.[test]'
+if command -v pyenv >/dev/null 2>&1; then pyenv rehash; fi  # make the 'designer' command visible
 echo "installed: run 'designer serve' to start the designer, 'python3 -m pytest' to run the tests"

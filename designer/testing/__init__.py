@@ -1,9 +1,21 @@
-"""Testing utilities for Modular Designer apps (and any viser app).
+"""Testing utilities for Modular Designer (and any viser app).
 
-:class:`ViserTestClient` connects to a running viser server the way a
-browser tab does, mirrors what the page would show, and performs user
-actions (clicks, slider moves, uploads, scene clicks), so tests can drive
-the app without a browser::
+:class:`DesignerHarness` starts a designer in-process on a free port and
+:meth:`DesignerHarness.page` opens a browser-like connection to it; a
+:class:`DesignerPage` clicks ports, attaches modules, moves sliders,
+uploads and downloads files, and reads back what the page shows (scene
+nodes and poses, the AIM table, the metrics, messages)::
+
+    from designer.testing import DesignerHarness
+
+    with DesignerHarness() as h:
+        page = h.page()
+        page.click_port("m1", 5)
+        page.attach("tool", port=1)
+        assert page.metrics()["modules"] == 5
+
+:class:`ViserTestClient` underneath speaks viser's websocket protocol as the
+browser page does, for any viser app::
 
     from designer.testing import ViserTestClient
 
