@@ -1,0 +1,167 @@
+"""The designer in a real browser: Debian's chromium driven by playwright.
+
+The other web tests talk to the server over viser's websocket protocol
+(``designer.testing``); this one loads the actual page (viser's bundled
+React/three.js client) in headless chromium, which renders WebGL 2 in
+software (SwiftShader), and checks that the page connects, shows the
+design's scene and panel, and that an edit made by clicking in the page
+reaches the server and comes back into the browser's three.js scene.
+
+It never downloads a browser (no ``playwright install``): it uses
+``/usr/bin/chromium`` and is skipped when that is missing.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+
+import numpy as np
+import pytest
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+if not os.path.exists(CHROMIUM):
+    pytest.skip(f"no chromium at {CHROMIUM} (apt-get install chromium) for the real-browser test",
+                allow_module_level=True)
+sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright pip package is not installed")
+
+from designer.testing import DesignerHarness  # noqa: E402
+
+# On 2 cores the page spends several seconds compiling shaders after load.
+SLOW = 60_000  # ms
+
+LINKS = [f"/design/m{i}/{link}" for i in range(1, 5) for link in ("base", "end")]
+
+# Read a node's pose from the browser's three.js scene: the object's world
+# matrix with the root's display rotation (viser's +Z-up root node "")
+# taken off, so it is in the same frame as the server's scene poses.
+JS_POSE = """(name) => {
+    const refs = window.__viserMutable.nodeRefFromName;
+    const obj = refs[name], root = refs[""];
+    if (!obj || !root) return null;
+    obj.updateWorldMatrix(true, false);
+    return {node: Array.from(obj.matrixWorld.elements), root: Array.from(root.matrixWorld.elements)};
+}"""
+
+
+def browser_pose(page, name: str) -> np.ndarray:
+    m = page.evaluate(JS_POSE, name)
+    assert m is not None, f"{name} is not in the browser's scene"
+    node = np.array(m["node"]).reshape(4, 4).T  # three.js matrices are column-major
+    root = np.array(m["root"]).reshape(4, 4).T
+    return np.linalg.inv(root) @ node
+
+
+def wait_until(pred, timeout: float, message: str):
+    end = time.monotonic() + timeout
+    while True:
+        v = pred()
+        if v:
+            return v
+        if time.monotonic() > end:
+            raise AssertionError(message)
+        time.sleep(0.05)
+
+
+@pytest.fixture
+def harness():
+    h = DesignerHarness(timeout=30.0)
+    try:
+        yield h
+    finally:
+        h.close()
+
+
+@pytest.fixture
+def browser_page(harness):
+    user_data = tempfile.mkdtemp(prefix="designer-chromium-")
+    console: list[tuple[str, str]] = []
+    with sync_api.sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(
+            user_data, executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True,
+            viewport={"width": 1400, "height": 900})
+        try:
+            ctx.set_default_timeout(SLOW)
+            page = ctx.new_page()
+            page.on("console", lambda m: console.append((m.type, m.text)))
+            page.on("pageerror", lambda e: console.append(("pageerror", str(e))))
+            page.console_log = console  # type: ignore[attr-defined]
+            yield page
+        finally:
+            # Shown by pytest when the test fails.
+            print("browser console:", *(f"  {t}: {text}" for t, text in console), sep="\n")
+            ctx.close()
+            shutil.rmtree(user_data, ignore_errors=True)
+
+
+def test_page_shows_design_and_drives_an_edit(harness, browser_page):
+    page = browser_page
+    page.goto(harness.url)
+
+    # The client connects and the scene arrives: the design's link frames are
+    # three.js objects in the browser's scene.
+    page.wait_for_function(
+        "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
+        arg=LINKS, timeout=SLOW)
+    names = page.evaluate("() => Object.keys(window.__viserMutable.nodeRefFromName)")
+    for n in ("/design/m1/base", "/design/m4/end", "/design/m2/base/port1"):
+        assert n in names
+
+    # The server sees the browser.
+    wait_until(lambda: harness.app.server.get_clients(), 10, "the server sees no connected client")
+    browser_ids = set(harness.app.server.get_clients())
+
+    # The panel shows the AIM table: the AIM tab holds it, J1..J8 for Fig. 3(b).
+    page.get_by_role("tab", name="AIM").click()
+    aim = page.get_by_text("AIM (8 links x 8 joints)")
+    aim.wait_for(state="visible", timeout=SLOW)
+    table = page.locator("table").filter(has_text="J8")
+    table.first.wait_for(state="visible", timeout=SLOW)
+    assert "L8" in table.first.inner_text()
+
+    # A websocket client (as a second tab) to read the server's scene poses.
+    ref = harness.page()
+    before = browser_pose(page, "/design/m1/end")
+    np.testing.assert_allclose(before, ref.link_pose("m1", "end"), atol=1e-6)
+    assert not np.any(harness.session.design.q_vector())
+
+    # One edit end to end: Joints tab, "Random pose".
+    page.get_by_role("tab", name="Joints").click()
+    page.get_by_role("button", name="Random pose").click(timeout=SLOW)
+
+    # The server's design changed ...
+    wait_until(lambda: np.any(harness.session.design.q_vector()), 30,
+               "pressing Random pose in the browser did not change the design's joints")
+    # ... and the browser's three.js scene follows the server's new poses.
+    # (Our websocket client receives the new poses as the browser does.)
+    wait_until(lambda: not np.allclose(ref.link_pose("m1", "end"), before, atol=1e-6), 30,
+               "the server did not move /design/m1/end after Random pose")
+    harness.settle(ref)
+    server_after = ref.link_pose("m1", "end")
+
+    def browser_matches():
+        return np.allclose(browser_pose(page, "/design/m1/end"), server_after, atol=1e-6)
+
+    wait_until(browser_matches, 30, "the browser's /design/m1/end did not move to the server's new pose")
+    for link in LINKS:
+        m, l = link.split("/")[2:]
+        np.testing.assert_allclose(browser_pose(page, link), ref.link_pose(m, l), atol=1e-6)
+
+    # The browser (not only our websocket client) is still connected, and the
+    # page logged no errors.
+    assert browser_ids <= set(harness.app.server.get_clients())
+    errors = [f"{t}: {text}" for t, text in page.console_log if t in ("error", "pageerror")]
+    assert not errors, "browser console errors:\n" + "\n".join(errors)
