@@ -14,9 +14,7 @@ the drag, not one slider tick back.
 
 from __future__ import annotations
 
-import json
 import os
-import sys
 import tempfile
 import threading
 import time

@@ -103,7 +103,6 @@ def test_examples_round_trip_through_aim_json(path):
 @settings(max_examples=60, deadline=None)
 @given(tree_designs(max_modules=10))
 def test_random_designs_round_trip(d):
-    from .strategies import joint_values
     doc = aim_document(d)
     d2 = load(dumps(doc).encode(), "rt")
     assert d2 == d

@@ -1,15 +1,14 @@
 """Forward kinematics: the paper's Section 4 expression, batching, invariants."""
 
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from designer.core import Design, LinkRef, builtin_catalog, model_of
-from designer.core._se3 import DOCK, exp_twist, inv, is_rigid, twist_from_point
+from designer.core._se3 import DOCK, exp_twist, inv, is_rigid
 from designer.examples import fig3b_ring
 
-from .strategies import joint_values, tree_designs
+from .strategies import tree_designs
 
 
 def module_fk(t, q):

@@ -12,8 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from designer.core import Design, LinkRef, build_aim, load, model_of
-from designer.examples import fig3b_ring
+from designer.core import Design, LinkRef, load, model_of
 from designer.testing import DesignerHarness, ViserTestClient
 
 from .test_aim import aim_graph, paper_graph, same_up_to_renumbering

@@ -8,7 +8,6 @@ to the page inside ``server.atomic()`` so a browser sees an edit at once.
 from __future__ import annotations
 
 import signal
-import sys
 import threading
 from pathlib import Path
 

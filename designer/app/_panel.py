@@ -8,7 +8,6 @@ refused edit becomes a message in the page, and the design stays as it was.
 
 from __future__ import annotations
 
-import json
 import threading
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING

@@ -15,11 +15,11 @@ from typing import Any, Literal
 
 import numpy as np
 import pydantic
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict
 
 from ._catalog import Catalog, ModuleType, builtin_catalog
-from ._design import Design, JointRef, LinkRef
-from ._errors import EditError, FileFormatError
+from ._design import Design, LinkRef
+from ._errors import FileFormatError
 from ._io import AIM_FORMAT, DesignSection, design_from_section, design_to_dict, pydantic_message
 
 

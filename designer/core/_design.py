@@ -25,7 +25,7 @@ import numpy as np
 
 from . import _se3
 from ._catalog import Catalog, ModuleType, builtin_catalog
-from ._errors import EditError, LoopClosureError
+from ._errors import EditError
 from ._tolerance import tol
 
 Matrix = tuple[tuple[float, float, float, float], ...]

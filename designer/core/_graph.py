@@ -30,7 +30,6 @@ Metrics (docs/metrics.md gives the definitions):
 
 from __future__ import annotations
 
-import itertools
 from typing import Any
 
 import networkx as nx

@@ -27,9 +27,9 @@ import numpy as np
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
-from ._catalog import BUILTIN_TYPES, Catalog, ModuleType, builtin_catalog
-from ._design import Design, PortRef, as_matrix_tuple
-from ._errors import DesignerError, EditError, FileFormatError
+from ._catalog import BUILTIN_TYPES, Catalog, builtin_catalog
+from ._design import Design
+from ._errors import EditError, FileFormatError
 
 DESIGN_FORMAT = "modular-designer/design"
 AIM_FORMAT = "modular-designer/aim"

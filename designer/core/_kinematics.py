@@ -263,7 +263,6 @@ def connector_transform(design: Design, ci: int, from_module: str) -> np.ndarray
 
 
 def compile_design(design: Design) -> KinematicModel:
-    cat = design.catalog
     links, pos, tree, chord_edges = _link_tree(design)
     n = len(links)
     adj: list[list[tuple[int, str, object, bool]]] = [[] for _ in range(n)]
