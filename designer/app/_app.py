@@ -79,8 +79,8 @@ class DesignerApp:
     # ------------------------------------------------------- callbacks
     def _client_connected(self, client: viser.ClientHandle) -> None:
         with self.session.lock:
-            client.camera.position = (0.45, -0.45, 0.35)
-            client.camera.look_at = (0.05, 0.0, 0.05)
+            client.camera.position = (0.32, -0.26, 0.24)
+            client.camera.look_at = (0.12, 0.045, 0.03)
             self._panels[client.client_id] = ClientPanel(self, client)
 
     def _client_disconnected(self, client: viser.ClientHandle) -> None:

@@ -59,7 +59,7 @@ class SceneView:
         self._links: dict[tuple[str, int], _LinkNodes] = {}
         self._types: dict[str, str] = {}
         server.scene.add_frame("/design", show_axes=False)
-        server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, position=(0.0, 0.0, -0.1))
+        server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, position=(0.0, 0.0, -0.026))
 
     # ------------------------------------------------------------------
     def sync(self, design: Design, poses: np.ndarray) -> None:
