@@ -76,6 +76,7 @@ class Session:
         self._pose_save_interval = pose_save_interval
         self._save_timer: threading.Timer | None = None
         self._derived: dict[str, object] = {}
+        self._metrics_cache: dict[tuple, dict] = {}
         self.title: str | None = None
 
     # ------------------------------------------------------------ state
@@ -114,13 +115,18 @@ class Session:
         return self._cached("aim", build_aim)
 
     def metrics(self) -> dict:
-        # Metrics depend on structure only: reuse across pose changes.
+        """Metrics of the current design. They depend on structure only, so
+        they are kept per structure (pose changes, undo and redo reuse them)."""
         d = self._design
-        hit = self._derived.get("metrics")
-        if hit is not None and hit[0] == (d.modules, d.connections, d.roots.__len__()):
-            return hit[1]
+        key = (d.modules, d.connections, tuple(r for r, _ in d.roots))
+        cache = self._metrics_cache
+        if key in cache:
+            cache[key] = cache.pop(key)  # most recently used last
+            return cache[key]
         val = metrics(d)
-        self._derived["metrics"] = ((d.modules, d.connections, d.roots.__len__()), val)
+        cache[key] = val
+        while len(cache) > 64:
+            cache.pop(next(iter(cache)))
         return val
 
     def poses(self) -> np.ndarray:

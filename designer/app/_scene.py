@@ -153,21 +153,26 @@ class SceneView:
         nodes.frame.remove()
 
     def set_poses(self, design: Design, poses: np.ndarray) -> int:
-        """Move link frames to ``poses``; returns how many frames moved."""
+        """Move link frames to ``poses``; only frames whose pose changed are sent.
+        Returns how many frames moved."""
         model = model_of(design)
-        moved = 0
-        for i, l in enumerate(model.links):
-            nodes = self._links.get((l.module, l.index))
-            if nodes is None:
+        keys = [(l.module, l.index) for l in model.links]
+        nodes = [self._links.get(k) for k in keys]
+        last = np.stack([n.pose if n is not None and n.pose is not None else np.full((4, 4), np.nan)
+                         for n in nodes]) if nodes else np.zeros((0, 4, 4))
+        changed = ~np.all(np.abs(last - poses) <= 1e-9, axis=(1, 2))
+        idx = np.flatnonzero(changed)
+        if idx.size == 0:
+            return 0
+        wxyz = vtf.SO3.from_matrix(poses[idx, :3, :3]).wxyz  # one batched conversion
+        for k, i in enumerate(idx):
+            n = nodes[i]
+            if n is None:
                 continue
-            T = poses[i]
-            if nodes.pose is not None and np.allclose(nodes.pose, T, atol=1e-9):
-                continue
-            nodes.pose = T.copy()
-            nodes.frame.wxyz = vtf.SO3.from_matrix(T[:3, :3]).wxyz
-            nodes.frame.position = T[:3, 3]
-            moved += 1
-        return moved
+            n.pose = poses[i].copy()
+            n.frame.wxyz = wxyz[k]
+            n.frame.position = poses[i, :3, 3]
+        return int(idx.size)
 
     def link_node(self, module: str, link_index: int) -> str | None:
         nodes = self._links.get((module, link_index))

@@ -289,8 +289,17 @@ class Design:
             raise EditError(f"unknown module type {type_name!r} (catalog: {', '.join(self.catalog.names)})")
         return self.catalog[type_name]
 
+    # Derived values that depend on structure only (modules, connections,
+    # roots, catalog), not on joint values: a joint move keeps them.
+    _STRUCTURAL_CACHE = ("_by_id", "_port_use", "molecules", "layout", "root_poses", "_kinematic_model")
+
     def _replace(self, **kw) -> "Design":
-        return dataclasses.replace(self, **kw)
+        new = dataclasses.replace(self, **kw)
+        if set(kw) <= {"joint_values"}:
+            for name in self._STRUCTURAL_CACHE:
+                if name in self.__dict__:
+                    new.__dict__[name] = self.__dict__[name]
+        return new
 
     # ------------------------------------------------------------- edits
     def place(self, type_name: str, *, module_id: str | None = None, T_world_root=None) -> "Design":

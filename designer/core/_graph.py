@@ -145,20 +145,35 @@ def metrics(design: Design, *, pattern_budget: int = 20000) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------ patterns
-def _incidence(design: Design, modules: set[str]) -> nx.Graph:
+def _incidence(design: Design, modules: set[str], conns_of: dict[str, list[int]]) -> nx.Graph:
     """Sub-assembly as a bipartite graph: module nodes (type) and connection
     nodes (twist), edges labelled with the port used, so that isomorphism
     respects ports."""
     g = nx.Graph()
-    for m in design.modules:
-        if m.id in modules:
-            g.add_node(("m", m.id), kind="module", type=m.type)
-    for k, c in enumerate(design.connections):
-        if c.a.module in modules and c.b.module in modules:
-            g.add_node(("c", k), kind="conn", type=str(c.twist))
-            g.add_edge(("m", c.a.module), ("c", k), port=c.a.port)
-            g.add_edge(("m", c.b.module), ("c", k), port=c.b.port)
+    for m in modules:
+        g.add_node(("m", m), kind="module", type=design.module(m).type)
+    for m in modules:
+        for k in conns_of[m]:
+            c = design.connections[k]
+            if c.a.module in modules and c.b.module in modules and ("c", k) not in g:
+                g.add_node(("c", k), kind="conn", type=str(c.twist))
+                g.add_edge(("m", c.a.module), ("c", k), port=c.a.port)
+                g.add_edge(("m", c.b.module), ("c", k), port=c.b.port)
     return g
+
+
+def _signature(design: Design, modules: frozenset, conns_of: dict[str, list[int]]) -> tuple:
+    """A cheap invariant of a sub-assembly: equal for isomorphic ones."""
+    types = sorted(design.module(m).type for m in modules)
+    ks = {k for m in modules for k in conns_of[m]}
+    inner = []
+    for k in ks:
+        c = design.connections[k]
+        if c.a.module in modules and c.b.module in modules:
+            ends = sorted([(design.module(c.a.module).type, c.a.port), (design.module(c.b.module).type, c.b.port)])
+            inner.append((tuple(ends), c.twist))
+    inner.sort()
+    return tuple(types), tuple(inner)
 
 
 def _same(g1: nx.Graph, g2: nx.Graph) -> bool:
@@ -179,10 +194,16 @@ def repeated_pattern(design: Design, *, budget: int = 20000) -> dict[str, Any] |
     if n < 4:
         return None
     adj: dict[str, set[str]] = {m: set() for m in ids}
-    for c in design.connections:
-        if c.a.module != c.b.module:
+    conns_of: dict[str, list[int]] = {m: [] for m in ids}
+    for k, c in enumerate(design.connections):
+        conns_of[c.a.module].append(k)
+        if c.b.module != c.a.module:
+            conns_of[c.b.module].append(k)
             adj[c.a.module].add(c.b.module)
             adj[c.b.module].add(c.a.module)
+    type_count: dict[str, int] = {}
+    for m in design.modules:
+        type_count[m.type] = type_count.get(m.type, 0) + 1
     steps = [0]
 
     def connected_sets(seed: str, size: int, allowed: set[str]):
@@ -210,13 +231,21 @@ def repeated_pattern(design: Design, *, budget: int = 20000) -> dict[str, Any] |
         if n % s:
             continue
         for pattern in connected_sets(ids[0], s, set(ids)):
-            gp = _incidence(design, set(pattern))
+            # Every type must split evenly into the copies.
+            k = n // s
+            ptypes: dict[str, int] = {}
+            for m in pattern:
+                ptypes[design.module(m).type] = ptypes.get(design.module(m).type, 0) + 1
+            if any(ptypes.get(t, 0) * k != c for t, c in type_count.items()):
+                continue
+            gp = _incidence(design, set(pattern), conns_of)
+            sig = _signature(design, pattern, conns_of)
 
             def cover(remaining: list[str], groups: list[frozenset]) -> list[frozenset] | None:
                 if not remaining:
                     return groups
                 for cand in connected_sets(remaining[0], s, set(remaining)):
-                    if _same(gp, _incidence(design, set(cand))):
+                    if _signature(design, cand, conns_of) == sig and _same(gp, _incidence(design, set(cand), conns_of)):
                         res = cover([m for m in remaining if m not in cand], groups + [cand])
                         if res:
                             return res
