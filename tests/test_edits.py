@@ -156,3 +156,14 @@ def test_random_edit_sequences_keep_ports_exclusive(d):
     for m in d.modules:
         t = d.type_of(m.id)
         assert set(d.free_ports(m.id)) | {e.port for e in used if e.module == m.id} == set(t.port_numbers)
+
+
+def test_refusal_suggests_retwisting_another_connector_of_the_loop():
+    """Building the face-centred ring with every twist 0 cannot close; the
+    message says which other connector's twist would."""
+    d = Design().place("robmat").attach("robmat", 4, ("m1", 4)).attach("robmat", 5, ("m1", 6))
+    d = d.attach("robmat", 1, ("m3", 4))
+    before = d
+    with pytest.raises(LoopClosureError, match=r"twist 2 on J6 \(m3:4-m4:1\) with twist 2 here would"):
+        d.connect(("m2", 5), ("m4", 2))
+    assert d == before

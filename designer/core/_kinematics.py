@@ -83,6 +83,7 @@ class KinematicModel:
     axis_names: tuple[str, ...]
     limits: np.ndarray  # (n_axes, 2)
     index: dict  # LinkRef -> position in links
+    via: np.ndarray  # (n,) int: index in design.connections of the connector a link is reached by, else -1
 
     @property
     def n_links(self) -> int:
@@ -279,6 +280,7 @@ def compile_design(design: Design) -> KinematicModel:
     qix = {}
     # Axes on the path from each link up to its root, for loop classification.
     path_axes: dict[int, frozenset] = {}
+    via: dict[int, int] = {}
     root_pose = design.root_poses
     for root_mod, _ in design.roots:
         start = pos[LinkRef(root_mod, 0)]
@@ -318,6 +320,7 @@ def compile_design(design: Design) -> KinematicModel:
                     from_mod = links[u].module
                     pre[v], post[v] = connector_transform(design, data, from_mod), np.eye(4)
                     path_axes[v] = path_axes[u]
+                    via[v] = data
                 scr[v], qix[v] = S, qi
                 order.append(v)
                 queue.append(v)
@@ -347,6 +350,7 @@ def compile_design(design: Design) -> KinematicModel:
         axis_names=design.layout.axis_names,
         limits=design.axis_limits(),
         index={l: k for k, l in enumerate(link_list)},
+        via=np.array([via.get(i, -1) for i in order], dtype=int),
     )
 
 
@@ -456,6 +460,49 @@ def closing_twists(design: Design, a: PortRef, b: PortRef, poses) -> list[int]:
     return out
 
 
+def tree_path_connectors(model: KinematicModel, a: int, b: int) -> list[int]:
+    """Connections (design indices) on the tree path between links a and b."""
+    up_a, x = [], a
+    while x >= 0:
+        up_a.append(x)
+        x = int(model.parent[x])
+    on_a = set(up_a)
+    path_b, x = [], b
+    while x not in on_a:
+        path_b.append(x)
+        x = int(model.parent[x])
+    lca = x
+    nodes = up_a[: up_a.index(lca)] + path_b
+    return [int(model.via[i]) for i in nodes if model.via[i] >= 0]
+
+
+def _closing_changes(candidate: Design, chord: Chord, model: KinematicModel, limit: int = 8) -> list[tuple[int, int, int]]:
+    """(connection, twist, closing twist) triples: re-twisting one other
+    connector of the loop to ``twist`` and this one to ``closing twist``
+    closes it."""
+    out = []
+    last = len(candidate.connections) - 1
+    for ci in tree_path_connectors(model, chord.link_a, chord.link_b)[:limit]:
+        c = candidate.connections[ci]
+        for k in range(4):
+            if k == c.twist:
+                continue
+            conns = list(candidate.connections)
+            conns[ci] = type(c)(c.a, c.b, k)
+            for k2 in range(4):
+                conns[last] = type(c)(conns[last].a, conns[last].b, k2)
+                trial = candidate._replace(connections=tuple(conns))
+                try:
+                    m = compile_design(trial)
+                except EditError:
+                    continue
+                P = m.fk(trial.q_vector())
+                ch = next(h for h in m.chords if h.connection == last)
+                if _se3.poses_agree(P[ch.link_a] @ ch.T_A_B, P[ch.link_b]):
+                    out.append((ci, k, k2))
+    return out
+
+
 def check_new_connection(before: Design, candidate: Design) -> Design:
     """Accept the last connection of ``candidate`` if its loop closes."""
     c = candidate.connections[-1]
@@ -477,7 +524,18 @@ def check_new_connection(before: Design, candidate: Design) -> Design:
             return candidate
         before_poses = forward_kinematics_design(before)
         ks = closing_twists(before, c.a, c.b, before_poses)
-        hint = f"; twist {', '.join(map(str, ks))} would close it" if ks else "; no twist closes it"
+        if ks:
+            hint = f"; twist {', '.join(map(str, ks))} would close it"
+        else:
+            changes = _closing_changes(candidate, chord, model)
+            labels = {j.index: lab for j, lab in candidate.layout.joint_labels.items() if j.kind == "connector"}
+            if changes:
+                ci, k, k2 = changes[0]
+                cc = candidate.connections[ci]
+                hint = (f"; no twist of this connector closes it, but twist {k} on {labels[ci]} ({cc.a}-{cc.b}) "
+                        f"with twist {k2} here would")
+            else:
+                hint = "; no twist of this connector (or of one other connector on the loop) closes it"
         raise LoopClosureError(
             f"{where}: this loop holds only rigid links and its port frames are {_describe_error(d, ang)}{hint}",
             d, ang, ks,
