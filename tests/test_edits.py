@@ -167,3 +167,26 @@ def test_refusal_suggests_retwisting_another_connector_of_the_loop():
     with pytest.raises(LoopClosureError, match=r"twist 2 on J6 \(m3:4-m4:1\) with twist 2 here would"):
         d.connect(("m2", 5), ("m4", 2))
     assert d == before
+
+
+def test_rigid_loops_do_not_depend_on_the_order_of_connections():
+    """A hinge H docked twice to a block B by its base (a rigid loop) and once
+    by its arm (a loop through the hinge): the same design built in two
+    orders has the same metrics, and the rigid loop is refused as rigid."""
+    from pathlib import Path
+
+    from designer.core import metrics
+
+    cat = load_catalog_file(Path(__file__).parent / "data" / "hinge_catalog.json")
+    a = (Design(catalog=cat).place("hinge", module_id="H").attach("block", 1, ("H", 4), module_id="B", twist=2)
+         .connect(("H", 3), ("B", 3), twist=2).connect(("H", 5), ("B", 5), twist=2))
+    b = (Design(catalog=cat).place("hinge", module_id="H").attach("block", 1, ("H", 4), module_id="B", twist=2)
+         .connect(("H", 5), ("B", 5), twist=2).connect(("H", 3), ("B", 3), twist=2))
+    ma, mb = metrics(a), metrics(b)
+    for key in ("loops", "rigid_loops", "mobility_gruebler", "mobility_effective"):
+        assert ma[key] == mb[key], key
+    assert ma["loops"] == 2 and ma["rigid_loops"] == 1
+    d = Design(catalog=cat).place("hinge", module_id="H").attach("block", 1, ("H", 4), module_id="B", twist=2)
+    d = d.connect(("H", 3), ("B", 3), twist=2)
+    with pytest.raises(LoopClosureError, match="holds only rigid links.*twist 2 would close it"):
+        d.connect(("H", 5), ("B", 5), twist=0)

@@ -26,8 +26,9 @@ from functools import cached_property
 import numpy as np
 
 from . import _se3
-from ._design import Design, LinkRef, PortRef
+from ._design import Connection, Design, LinkRef, PortRef
 from ._errors import EditError, LoopClosureError
+from ._forest import UnionFind
 from ._tolerance import tol
 
 K_MAX = 3  # most axes any internal joint has (spherical)
@@ -218,20 +219,26 @@ class KinematicModel:
         return np.concatenate(res) if res else np.zeros(0)
 
 
+def _connector_link(design: Design, ref: PortRef) -> LinkRef:
+    t = design.type_of(ref.module)
+    return LinkRef(ref.module, t.link_index(t.port(ref.port).link))
+
+
 def _link_tree(design: Design):
-    """Spanning forest over links: internal joints first, then connections in
-    design order; an edge that joins links already joined becomes a chord."""
+    """Spanning forest over links, and the loop-closing connections (chords).
+
+    First, connections alone: one that joins links already joined by
+    connections closes a *rigid loop* (its cycle holds only rigid links, in
+    whatever order the connections were made). Then the tree proper:
+    internal joints first, then the other connections in design order; one
+    that joins links already joined closes a loop through joints."""
     cat = design.catalog
     links = design.layout.links
     pos = {l: i for i, l in enumerate(links)}
-    parent_uf = list(range(len(links)))
-
-    def find(x):
-        while parent_uf[x] != x:
-            parent_uf[x] = parent_uf[parent_uf[x]]
-            x = parent_uf[x]
-        return x
-
+    conn_ends = [(pos[_connector_link(design, c.a)], pos[_connector_link(design, c.b)])
+                 for c in design.connections]
+    rigid_uf = UnionFind(len(links))
+    rigid = {ci for ci, (u, v) in enumerate(conn_ends) if not rigid_uf.union(u, v)}
     edges = []  # (u, v, kind, data)
     for m in design.modules:
         t = cat[m.type]
@@ -239,32 +246,49 @@ def _link_tree(design: Design):
             u = pos[LinkRef(m.id, t.link_index(j.parent))]
             v = pos[LinkRef(m.id, t.link_index(j.child))]
             edges.append((u, v, "internal", (m.id, ji)))
-    for ci, c in enumerate(design.connections):
-        ta, tb = cat[design.module(c.a.module).type], cat[design.module(c.b.module).type]
-        u = pos[LinkRef(c.a.module, ta.link_index(ta.port(c.a.port).link))]
-        v = pos[LinkRef(c.b.module, tb.link_index(tb.port(c.b.port).link))]
-        edges.append((u, v, "connector", ci))
+    edges += [(u, v, "connector", ci) for ci, (u, v) in enumerate(conn_ends) if ci not in rigid]
+    uf = UnionFind(len(links))
     tree, chords = [], []
     for e in edges:
-        ru, rv = find(e[0]), find(e[1])
-        if ru == rv:
-            chords.append(e)
-        else:
-            parent_uf[ru] = rv
-            tree.append(e)
-    return links, pos, tree, chords
+        (tree if uf.union(e[0], e[1]) else chords).append(e)
+    chords += [(u, v, "connector", ci) for ci, (u, v) in enumerate(conn_ends) if ci in rigid]
+    return links, pos, tree, chords, rigid
 
 
-def connector_transform(design: Design, ci: int, from_module: str) -> np.ndarray:
-    """T_A_B across connection ``ci``, from the link of ``from_module``'s port."""
+def rigid_path_transform(design: Design, a: LinkRef, b: LinkRef, skip: int | None = None) -> np.ndarray | None:
+    """T_a_b through connections alone (fixed transforms, no joint), or None
+    if no chain of connections joins them. ``skip`` leaves one connection out."""
+    frontier = [(a, np.eye(4))]
+    seen = {a}
+    while frontier:
+        x, T = frontier.pop()
+        if x == b:
+            return T
+        for ci, c in enumerate(design.connections):
+            if ci == skip or not c.touches(x.module):
+                continue
+            for near, far in ((c.a, c.b), (c.b, c.a)):
+                if near.module == x.module and _connector_link(design, near) == x:
+                    y = _connector_link(design, far)
+                    if y not in seen:
+                        seen.add(y)
+                        frontier.append((y, T @ connector_transform(design, ci, near.module, near)))
+    return None
+
+
+def connector_transform(design: Design, ci: int, from_module: str, near: PortRef | None = None) -> np.ndarray:
+    """T_A_B across connection ``ci``, from the link of ``from_module``'s port
+    (or of the end ``near``) to the link of the other end."""
     c = design.connections[ci]
-    near, far = (c.a, c.b) if c.a.module == from_module else (c.b, c.a)
+    if near is None:
+        near = c.a if c.a.module == from_module else c.b
+    far = c.b if near == c.a else c.a
     tn, tf = design.type_of(near.module), design.type_of(far.module)
     return _se3.docking_transform(tn.port(near.port).matrix, tf.port(far.port).matrix, c.twist)
 
 
 def compile_design(design: Design) -> KinematicModel:
-    links, pos, tree, chord_edges = _link_tree(design)
+    links, pos, tree, chord_edges, rigid_chords = _link_tree(design)
     n = len(links)
     adj: list[list[tuple[int, str, object, bool]]] = [[] for _ in range(n)]
     for u, v, kind, data in tree:
@@ -317,8 +341,9 @@ def compile_design(design: Design) -> KinematicModel:
                         pre[v], post[v] = _se3.inv(j.home_matrix), np.eye(4)
                     path_axes[v] = path_axes[u] | frozenset(idx.tolist())
                 else:
-                    from_mod = links[u].module
-                    pre[v], post[v] = connector_transform(design, data, from_mod), np.eye(4)
+                    c = design.connections[data]
+                    near = c.a if _connector_link(design, c.a) == links[u] else c.b
+                    pre[v], post[v] = connector_transform(design, data, near.module, near), np.eye(4)
                     path_axes[v] = path_axes[u]
                     via[v] = data
                 scr[v], qix[v] = S, qi
@@ -334,9 +359,12 @@ def compile_design(design: Design) -> KinematicModel:
     for u, v, kind, data in chord_edges:
         if kind == "internal":
             raise EditError("an internal joint closes a loop; the module type's links are not a tree")
-        T_A_B = connector_transform(design, data, links[u].module)
-        axes = path_axes[u] ^ path_axes[v]  # symmetric difference: axes on the path between them
-        chords.append(Chord(data, new_index[u], new_index[v], T_A_B, rigid=not axes, axes=tuple(sorted(axes))))
+        c = design.connections[data]
+        T_A_B = connector_transform(design, data, c.a.module, c.a)
+        assert links[u] == _connector_link(design, c.a)
+        rigid = data in rigid_chords
+        axes = () if rigid else tuple(sorted(path_axes[u] ^ path_axes[v]))  # the axes on the path between them
+        chords.append(Chord(data, new_index[u], new_index[v], T_A_B, rigid=rigid, axes=axes))
     return KinematicModel(
         links=link_list,
         labels=labels,
@@ -460,47 +488,54 @@ def closing_twists(design: Design, a: PortRef, b: PortRef, poses) -> list[int]:
     return out
 
 
-def tree_path_connectors(model: KinematicModel, a: int, b: int) -> list[int]:
-    """Connections (design indices) on the tree path between links a and b."""
-    up_a, x = [], a
-    while x >= 0:
-        up_a.append(x)
-        x = int(model.parent[x])
-    on_a = set(up_a)
-    path_b, x = [], b
-    while x not in on_a:
-        path_b.append(x)
-        x = int(model.parent[x])
-    lca = x
-    nodes = up_a[: up_a.index(lca)] + path_b
-    return [int(model.via[i]) for i in nodes if model.via[i] >= 0]
-
-
 def _closing_changes(candidate: Design, chord: Chord, model: KinematicModel, limit: int = 8) -> list[tuple[int, int, int]]:
     """(connection, twist, closing twist) triples: re-twisting one other
-    connector of the loop to ``twist`` and this one to ``closing twist``
-    closes it."""
+    connector of the rigid loop to ``twist`` and this one to ``closing twist``
+    closes it, and every other rigid loop stays closed."""
     out = []
     last = len(candidate.connections) - 1
-    for ci in tree_path_connectors(model, chord.link_a, chord.link_b)[:limit]:
+    a, b = model.links[chord.link_a], model.links[chord.link_b]
+    on_loop = connectors_between(candidate, a, b, skip=last)
+    for ci in on_loop[:limit]:
         c = candidate.connections[ci]
         for k in range(4):
             if k == c.twist:
                 continue
             conns = list(candidate.connections)
-            conns[ci] = type(c)(c.a, c.b, k)
+            conns[ci] = Connection(c.a, c.b, k)
             for k2 in range(4):
-                conns[last] = type(c)(conns[last].a, conns[last].b, k2)
+                conns[last] = Connection(conns[last].a, conns[last].b, k2)
                 trial = candidate._replace(connections=tuple(conns))
-                try:
-                    m = compile_design(trial)
-                except EditError:
-                    continue
-                P = m.fk(trial.q_vector())
-                ch = next(h for h in m.chords if h.connection == last)
-                if _se3.poses_agree(P[ch.link_a] @ ch.T_A_B, P[ch.link_b]):
+                if all(_rigid_chord_closes(trial, ch) for ch in compile_design(trial).chords if ch.rigid):
                     out.append((ci, k, k2))
     return out
+
+
+def _rigid_chord_closes(design: Design, ch: Chord) -> bool:
+    c = design.connections[ch.connection]
+    a, b = _connector_link(design, c.a), _connector_link(design, c.b)
+    T = rigid_path_transform(design, a, b, skip=ch.connection)
+    return T is not None and _se3.poses_agree(connector_transform(design, ch.connection, c.a.module, c.a), T)
+
+
+def connectors_between(design: Design, a: LinkRef, b: LinkRef, skip: int | None = None) -> list[int]:
+    """Connections on one chain of connections from link a to link b."""
+    frontier = [(a, [])]
+    seen = {a}
+    while frontier:
+        x, path = frontier.pop(0)
+        if x == b:
+            return path
+        for ci, c in enumerate(design.connections):
+            if ci == skip:
+                continue
+            for near, far in ((c.a, c.b), (c.b, c.a)):
+                if _connector_link(design, near) == x:
+                    y = _connector_link(design, far)
+                    if y not in seen:
+                        seen.add(y)
+                        frontier.append((y, path + [ci]))
+    return []
 
 
 def check_new_connection(before: Design, candidate: Design) -> Design:
@@ -514,11 +549,15 @@ def check_new_connection(before: Design, candidate: Design) -> Design:
         roots = tuple((r, T) for r, T in candidate.roots if r not in mol_b)
         return candidate._replace(roots=roots)
     model = model_of(candidate)
-    chord = next(ch for ch in model.chords if ch.connection == len(candidate.connections) - 1)
-    poses = model.fk(candidate.q_vector())
-    T_want = poses[chord.link_a] @ chord.T_A_B
-    d, ang = _se3.pose_error(T_want, poses[chord.link_b])
+    last = len(candidate.connections) - 1
+    chord = next(ch for ch in model.chords if ch.connection == last)
     where = f"connect {c.a} to {c.b}"
+    if chord.rigid:  # compare along the connections alone: no joint value enters
+        T_path = rigid_path_transform(candidate, model.links[chord.link_a], model.links[chord.link_b], skip=last)
+        d, ang = _se3.pose_error(chord.T_A_B, T_path)
+    else:
+        poses = model.fk(candidate.q_vector())
+        d, ang = _se3.pose_error(poses[chord.link_a] @ chord.T_A_B, poses[chord.link_b])
     if chord.rigid:
         if d <= tol.position and ang <= tol.angle:
             return candidate
