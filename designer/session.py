@@ -15,6 +15,7 @@ the drag, not one slider tick back.
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 import threading
 import time
@@ -77,6 +78,8 @@ class Session:
         self._save_timer: threading.Timer | None = None
         self._derived: dict[str, object] = {}
         self._metrics_cache: dict[tuple, dict] = {}
+        self.warnings: list[str] = []
+        self._warning_listeners: list[Callable[[str], None]] = []
         self.title: str | None = None
 
     # ------------------------------------------------------------ state
@@ -93,9 +96,6 @@ class Session:
 
     def can_redo(self) -> bool:
         return bool(self._redo)
-
-    def history(self) -> list[str]:
-        return [d for _, d in self._undo]
 
     def subscribe(self, listener: Listener) -> Callable[[], None]:
         self._listeners.append(listener)
@@ -134,14 +134,17 @@ class Session:
 
     # ------------------------------------------------------------ edits
     def apply(self, edit: Callable[[Design], Design], description: str, *, kind: str = "structure",
-              origin: object = None, axes: tuple[str, ...] = ()) -> Design:
-        """Run ``edit`` on the current design; install its result or raise."""
+              origin: object = None, axes: tuple[str, ...] = (), coalesce: bool = True) -> Design:
+        """Run ``edit`` on the current design; install its result or raise.
+
+        ``coalesce=False`` makes a pose change its own undo step (reset,
+        random pose) instead of joining a drag in progress."""
         with self._lock:
             before = self._design
             after = edit(before)  # raises DesignerError: nothing changed
-            if after == before:
+            if after == before and after.catalog is before.catalog:
                 return before
-            coalesce = kind == "pose" and self._coalesce_pose and self._undo
+            coalesce = coalesce and kind == "pose" and self._coalesce_pose and self._undo
             if not coalesce:
                 self._undo.append((before, description))
                 del self._undo[: max(0, len(self._undo) - self._history_limit)]
@@ -152,14 +155,36 @@ class Session:
             return after
 
     def _changed(self, change: Change) -> None:
-        self._schedule_save(immediate=change.kind != "pose")
+        """Tell every listener (one failing listener does not stop the others
+        or undo the edit), then autosave."""
         for fn in list(self._listeners):
-            fn(change)
+            try:
+                fn(change)
+            except Exception as e:  # a view's bug must not lose or half-apply the edit
+                self._warn(f"a view failed to show the change ({type(e).__name__}: {e})")
+        try:
+            self._schedule_save(immediate=change.kind != "pose")
+        except OSError as e:
+            self._warn(f"autosave to {self.autosave_path} failed: {e.strerror or e}; the design is kept in memory")
+
+    def _warn(self, message: str) -> None:
+        self.warnings.append(message)
+        print(f"warning: {message}", file=sys.stderr)
+        for fn in list(self._warning_listeners):
+            try:
+                fn(message)
+            except Exception:
+                pass
+
+    def on_warning(self, fn: Callable[[str], None]) -> Callable[[], None]:
+        self._warning_listeners.append(fn)
+        return lambda: self._warning_listeners.remove(fn)
 
     def place(self, type_name: str, **kw) -> Design:
         return self.apply(lambda d: d.place(type_name, **kw), f"place {type_name}")
 
     def attach(self, type_name: str, port: int, to, *, twist: int = 0, module_id: str | None = None) -> Design:
+        """Attach a new module; the new module is ``design.modules[-1]``."""
         to = PortRef(*to) if not isinstance(to, PortRef) else to
         return self.apply(lambda d: d.attach(type_name, port, to, twist=twist, module_id=module_id),
                           f"attach {type_name} port {port} to {to}")
@@ -181,12 +206,11 @@ class Session:
                           axes=tuple(values))
 
     def reset_pose(self) -> Design:
-        self._coalesce_pose = False
-        return self.apply(lambda d: d.set_joint_values({n: 0.0 for n in d.layout.axis_names}), "reset pose", kind="pose")
+        return self.apply(lambda d: d.set_joint_values({n: 0.0 for n in d.layout.axis_names}), "reset pose",
+                          kind="pose", coalesce=False)
 
     def random_pose(self, rng: np.random.Generator | None = None) -> Design:
         rng = rng or np.random.default_rng()
-        self._coalesce_pose = False
 
         def edit(d: Design) -> Design:
             lim = d.axis_limits()
@@ -198,7 +222,7 @@ class Session:
                 return d.set_joint_values({d.layout.axis_names[i]: float(q[i]) for i in free})
             return d.with_q_vector(q)
 
-        return self.apply(edit, "random pose", kind="pose")
+        return self.apply(edit, "random pose", kind="pose", coalesce=False)
 
     def replace(self, design: Design, description: str) -> Design:
         """Install a whole new design (open a file or an example); undoable."""
@@ -214,30 +238,26 @@ class Session:
         return self.replace(d, f"open {Path(path).name}")
 
     def undo(self) -> Design:
-        with self._lock:
-            if not self._undo:
-                raise EditError("nothing to undo")
-            before, desc = self._undo.pop()
-            self._redo.append((self._design, desc))
-            self._design = before
-            self._coalesce_pose = False
-            self._changed(Change(before, "structure", f"undo {desc}"))
-            return before
+        return self._step(self._undo, self._redo, "undo")
 
     def redo(self) -> Design:
+        return self._step(self._redo, self._undo, "redo")
+
+    def _step(self, source: list, target: list, verb: str) -> Design:
         with self._lock:
-            if not self._redo:
-                raise EditError("nothing to redo")
-            after, desc = self._redo.pop()
-            self._undo.append((self._design, desc))
-            self._design = after
+            if not source:
+                raise EditError(f"nothing to {verb}")
+            design, desc = source.pop()
+            target.append((self._design, desc))
+            before, self._design = self._design, design
             self._coalesce_pose = False
-            self._changed(Change(after, "structure", f"redo {desc}"))
-            return after
+            self._changed(Change(design, "structure", f"{verb} {desc}", before=before))
+            return design
 
     def end_drag(self) -> None:
         """The next joint move starts a new undo step."""
-        self._coalesce_pose = False
+        with self._lock:
+            self._coalesce_pose = False
 
     # -------------------------------------------------------- files out
     def design_json(self) -> str:

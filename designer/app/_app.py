@@ -42,6 +42,7 @@ class DesignerApp:
         with self.session.lock:
             self.scene.sync(self.session.design, self.session.poses())
             self._unsubscribe = self.session.subscribe(self._on_change)
+            self._unwarn = self.session.on_warning(self._on_warning)
         self.server.on_client_connect(self._client_connected)
         self.server.on_client_disconnect(self._client_disconnected)
 
@@ -114,8 +115,13 @@ class DesignerApp:
                     only -= set(change.axes)
                 panel.refresh(structure=structure, only_axes=only)
 
+    def _on_warning(self, message: str) -> None:
+        for panel in list(self._panels.values()):
+            panel.message(message, error=True)
+
     def stop(self) -> None:
         self._unsubscribe()
+        self._unwarn()
         self.session.flush()
         self.server.stop()
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import viser
 
-from ..core import DesignerError, PortRef
+from ..core import Design, DesignerError, EditError, PortRef
 from ._graph_svg import graph_svg
 
 if TYPE_CHECKING:
@@ -81,6 +81,7 @@ class ClientPanel:
             self.attach_btn = gui.add_button("Attach", hint="Attach a new module by 'Its port' to the selected free port")
             self.connect_btn = gui.add_button("Connect selected ports", hint="Join the two selected free ports (closes a loop)")
             self.place_btn = gui.add_button("Place as new molecule", hint="Place a module of this type as the root of a new molecule")
+            self.new_btn = gui.add_button("New empty design", hint="Start from nothing (Undo brings the old design back)")
             self.remove_btn = gui.add_button("Remove selected module", color="red")
             self.clear_btn = gui.add_button("Clear selection")
         self._joints_tab = tabs.add_tab("Joints", icon=viser.Icon.ADJUSTMENTS)
@@ -109,7 +110,10 @@ class ClientPanel:
             dd.on_update(self._h(lambda e: None))
         self.attach_btn.on_click(self._h(lambda e: self._attach()))
         self.connect_btn.on_click(self._h(lambda e: self._connect()))
-        self.place_btn.on_click(self._h(lambda e: self._run(lambda: app.session.place(self.type_dd.value))))
+        self.place_btn.on_click(self._h(lambda e: self._place()))
+        self.new_btn.on_click(self._h(lambda e: self._run(lambda: app.session.replace(Design(catalog=app.session.catalog),
+                                                                                       "new design"),
+                                                          "new empty design (undo brings the old one back)")))
         self.remove_btn.on_click(self._h(lambda e: self._ask_remove()))
         self.clear_btn.on_click(self._h(lambda e: self.select(None)))
         self.reset_btn.on_click(self._h(lambda e: self._run(app.session.reset_pose)))
@@ -166,6 +170,12 @@ class ClientPanel:
         except DesignerError as e:
             self.message(str(e), error=True)
             return False
+        except Exception as e:  # never fail silently in a browser event
+            import traceback
+
+            traceback.print_exc()
+            self.message(f"internal error ({type(e).__name__}: {e}); the design is unchanged", error=True)
+            return False
         if done:
             self.message(done)
         return True
@@ -176,16 +186,24 @@ class ClientPanel:
             return
         to = self.sel.ports[-1]
         t, port, k = self.type_dd.value, int(self.port_dd.value), int(self.twist_dd.value)
-        before = {m.id for m in self.app.session.design.modules}
+        result = []
 
         def edit():
-            self.app.session.attach(t, port, to, twist=k)
+            result.append(self.app.session.attach(t, port, to, twist=k).modules[-1].id)
 
         if self._run(edit):
-            new = [m.id for m in self.app.session.design.modules if m.id not in before]
-            self.sel = Selection(module=new[0] if new else None)
+            new = result[0]
+            self.sel = Selection(module=new)
             self._show_selection()
-            self.message(f"attached {new[0] if new else t} ({t}) by port {port} to {to}, twist {k}")
+            self.message(f"attached {new} ({t}) by port {port} to {to}, twist {k}")
+
+    def _place(self) -> None:
+        t = self.type_dd.value
+        result = []
+        if self._run(lambda: result.append(self.app.session.place(t).modules[-1].id)):
+            self.sel = Selection(module=result[0])
+            self._show_selection()
+            self.message(f"placed {result[0]} ({t}) as the root of a new molecule")
 
     def _connect(self) -> None:
         if len(self.sel.ports) < 2:
@@ -222,7 +240,17 @@ class ClientPanel:
         def confirm(_):
             modal.close()
             self._modal = None
-            if self._run(lambda: self.app.session.remove(m)):
+            session = self.app.session
+
+            def edit():
+                with session.lock:  # someone else may have edited since the question
+                    now = session.removal_plan(m)
+                    if now != plan:
+                        raise EditError(f"the design changed meanwhile: removing {m} would now take "
+                                        f"{', '.join(now)}; nothing was removed, ask again")
+                    session.remove(m)
+
+            if self._run(edit):
                 self.sel = Selection()
                 self._show_selection()
                 self.message(f"removed {', '.join(plan)}")
