@@ -57,6 +57,9 @@ def cmd_import_aim(a) -> int:
     data, source = _load_json(Path(a.aim))
     if not isinstance(data, dict):
         raise FileFormatError(f"{source}: expected a JSON object")
+    if data.get("format") != "modular-designer/aim":
+        raise FileFormatError(f"{source}: at format: expected 'modular-designer/aim' (an AIM JSON file), "
+                              f"got {data.get('format')!r}")
     d = design_from_aim_data(data, source, module_type=a.module_type, catalog=cat)
     Path(a.output).write_text(dumps(design_document(d)))
     print(f"wrote {a.output}: {len(d.modules)} modules, {len(d.connections)} connections")
@@ -82,9 +85,13 @@ def cmd_fk(a) -> int:
     d = _load(a.file, a.catalog)
     if a.q:
         data, source = _load_json(Path(a.q))
-        if not isinstance(data, dict) or not all(isinstance(v, (int, float)) for v in data.values()):
+        if not isinstance(data, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                 for v in data.values()):
             raise FileFormatError(f"{source}: expected a JSON object mapping joint-axis names to radians")
-        d = d.set_joint_values(data)
+        try:
+            d = d.set_joint_values(data)
+        except DesignerError as e:
+            raise DesignerError(f"{source}: {e}") from None
     model = model_of(d)
     poses = model.fk(d.q_vector())
     out = {
@@ -119,7 +126,7 @@ def cmd_export_urdf(a) -> int:
     out.write_text(res.xml)
     print(f"wrote {a.output}")
     for cut in res.cut_connections:
-        print(f"loop cut at connector {cut}", file=sys.stderr)
+        print(f"note: {cut}", file=sys.stderr)
     return 0
 
 
@@ -166,6 +173,16 @@ def cmd_serve(a) -> int:
                  examples_dir=a.examples)
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="designer", description="Modular Designer: modular robot configurations, AIM, kinematics.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -192,7 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("-o", "--output", required=True, metavar="OUT.urdf")
     sp.add_argument("--mesh-dir", help="folder the URDF names for its meshes (default: static_meshes/ relative to OUT)")
     sp = add("workspace", cmd_workspace, "sample the reachable positions of an end-effector")
-    sp.add_argument("--samples", type=int, required=True)
+    sp.add_argument("--samples", type=_positive_int, required=True)
     sp.add_argument("--tool", metavar="LINK", help="link label (default: the last end-effector)")
     sp.add_argument("-o", "--output", metavar="cloud.ply")
     sp.add_argument("--seed", type=int, default=0)
@@ -213,8 +230,12 @@ def main(argv: list[str] | None = None) -> int:
     except DesignerError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # output piped into e.g. head, which stopped reading
+        sys.stderr.close()
+        return 0
     except OSError as e:
-        print(f"error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

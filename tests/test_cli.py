@@ -56,12 +56,42 @@ def test_metrics_is_one_json_object(capsys):
      '{"id": "b", "type": "robmat"}], "connections": [{"a": {"module": "a", "port": 4}, "b": {"module": "b", "port": 9}}]}',
      "at connections.0: module type robmat has no port 9"),
     ('[1, 2]', "expected a JSON object"),
+    ('{"format": "modular-designer/design", "version": 1, "modules": [{"id": "a", "type": "robmat"}], '
+     '"joint_values": {"a": [0, 0, 100]}}', "at joint_values.a.2: 100.0 rad is not within the axis limits"),
+    ('{"format": "modular-designer/design", "version": 1, "modules": [{"id": "a", "type": "robmat"}], '
+     '"roots": [{"module": "a", "T_world_root": [[1, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}]}',
+     "at roots.0.T_world_root.0"),
+    ('{"format": "modular-designer/design", "version": 1, "modules": [{"id": "a", "type": "robmat"}], '
+     '"roots": [{"module": "a", "T_world_root": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}]}',
+     "at roots.0.T_world_root: not a rigid transform"),
+    ('{"format": "modular-designer/design", "version": 1, "modules": [{"id": "m1/base", "type": "robmat"}]}',
+     "at modules.0.id"),
+    ('{"format": "modular-designer/design", "version": 1, "modules": [{"id": "a", "type": "robmat"}, '
+     '{"id": "b", "type": "robmat"}], "connections": [{"a": {"module": "a", "port": 4}, "b": {"module": "b", "port": 1}, '
+     '"twist": "1"}]}', "at connections.0.twist"),
 ])
 def test_validate_names_what_is_wrong_without_traceback(tmp_path, content, where):
     f = tmp_path / "bad.json"
     f.write_text(content)
     code, out, err = run("validate", f)
     assert code == 2 and where in err and str(f) in err and "Traceback" not in err
+
+
+def test_more_bad_input_without_traceback(tmp_path):
+    binary = tmp_path / "bin.json"
+    binary.write_bytes(bytes(range(128, 256)))
+    code, _, err = run("validate", binary)
+    assert code == 2 and "not UTF-8" in err and "Traceback" not in err
+    code, _, err = run("workspace", EX / "fig4_two_chain.json", "--samples", "-3")
+    assert code == 2 and "must be at least 1" in err and "Traceback" not in err
+    code, _, err = run("import-aim", EX / "fig4_two_chain.json", "-o", tmp_path / "x.json")
+    assert code == 2 and "an AIM JSON file" in err
+    cat = tmp_path / "cat.json"
+    t = json.loads((ROOT / "designer" / "core" / "catalog" / "tool.json").read_text())
+    t["name"], t["parameters"]["w"] = "zero", "1/0"
+    cat.write_text(json.dumps(t))
+    code, _, err = run("validate", EX / "fig4_two_chain.json", "--catalog", cat)
+    assert code == 2 and "cannot evaluate '1/0'" in err and "Traceback" not in err
 
 
 def test_validate_ok_and_missing_file(tmp_path):

@@ -71,7 +71,13 @@ def evaluate(expr: Any, parameters: dict[str, float]) -> float:
         tree = ast.parse(expr, mode="eval")
     except SyntaxError as e:
         raise ValueError(f"cannot parse expression {expr!r}") from e
-    return ev(tree)
+    try:
+        value = ev(tree)
+    except (ArithmeticError, TypeError) as e:
+        raise ValueError(f"cannot evaluate {expr!r}: {e}") from None
+    if not np.isfinite(value):
+        raise ValueError(f"{expr!r} is not a finite number")
+    return value
 
 
 def _resolve(value: Any, parameters: dict[str, float]) -> Any:
@@ -251,6 +257,17 @@ class ModuleType(_Frozen):
         roots = [n for n in names if n not in seen_child]
         if roots != [names[0]]:
             raise ValueError(f"the first link ({names[0]!r}) must be the only link that is no joint's child")
+        reached, frontier = {names[0]}, [names[0]]
+        while frontier:
+            x = frontier.pop()
+            for j in self.joints:
+                if j.parent == x and j.child not in reached:
+                    reached.add(j.child)
+                    frontier.append(j.child)
+        if len(reached) != len(names):
+            cut = [n for n in names if n not in reached]
+            raise ValueError(f"links {', '.join(cut)} cannot be reached from {names[0]!r} through the joints "
+                             "(the joints must make the links one tree)")
         if not self.twists or any(k not in (0, 1, 2, 3) for k in self.twists):
             raise ValueError(f"twists must be a non-empty subset of 0, 1, 2, 3, got {list(self.twists)}")
         return self

@@ -279,8 +279,10 @@ class Design:
                 )
 
     def _check_new_id(self, module_id: str) -> None:
-        if not module_id or not isinstance(module_id, str):
-            raise EditError(f"a module id must be a non-empty string, got {module_id!r}")
+        import re
+
+        if not isinstance(module_id, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", module_id):
+            raise EditError(f"a module id is letters, digits, '_', '.' or '-', got {module_id!r}")
         if module_id in self._by_id:
             raise EditError(f"module id {module_id!r} is already used")
 

@@ -21,22 +21,31 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field
 
+from . import _se3
 from ._catalog import BUILTIN_TYPES, Catalog, builtin_catalog
 from ._design import Design
 from ._errors import EditError, FileFormatError
+from ._tolerance import tol
 
 DESIGN_FORMAT = "modular-designer/design"
 AIM_FORMAT = "modular-designer/aim"
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """File sections: unknown keys and loosely typed values are refused."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+MODULE_ID = r"^[A-Za-z0-9_.-]+$"  # ids name scene nodes (/design/<id>/...): no '/'
+
+Row4 = Annotated[list[float], Field(min_length=4, max_length=4)]
 
 
 class PortRefModel(_Strict):
@@ -51,13 +60,14 @@ class ConnectionModel(_Strict):
 
 
 class ModuleModel(_Strict):
-    id: str = Field(min_length=1)
+    id: str = Field(min_length=1, pattern=MODULE_ID)
     type: str
 
 
 class RootModel(_Strict):
     module: str
-    T_world_root: list[list[float]] = Field(default_factory=lambda: np.eye(4).tolist())
+    T_world_root: Annotated[list[Row4], Field(min_length=4, max_length=4)] = Field(
+        default_factory=lambda: np.eye(4).tolist())
 
 
 class DesignSection(_Strict):
@@ -133,8 +143,11 @@ def design_from_section(sec: DesignSection, source: str, catalog: Catalog | None
     for i, r in enumerate(sec.roots):
         if r.module not in types:
             raise FileFormatError(f"{source}: at roots.{i}.module: unknown module {r.module!r}")
-        if np.asarray(r.T_world_root).shape != (4, 4):
-            raise FileFormatError(f"{source}: at roots.{i}.T_world_root: a pose is a 4x4 matrix")
+        if [x.module for x in sec.roots].count(r.module) > 1:
+            raise FileFormatError(f"{source}: at roots.{i}.module: module {r.module} is listed as a root twice")
+        if not _se3.is_rigid(np.asarray(r.T_world_root, dtype=float)):
+            raise FileFormatError(f"{source}: at roots.{i}.T_world_root: not a rigid transform (rotation part must "
+                                  "be orthonormal with determinant 1, last row 0 0 0 1, all entries finite)")
 
     # Place roots, attach by breadth-first walk from each root, then close loops.
     design = Design(catalog=cat)
@@ -203,9 +216,14 @@ def design_from_section(sec: DesignSection, source: str, catalog: Catalog | None
         for mid, vals in sec.joint_values.items():
             if mid not in types:
                 raise FileFormatError(f"{source}: at joint_values.{mid}: unknown module {mid!r}")
-            n = cat[types[mid]].n_axes
+            t = cat[types[mid]]
+            n = t.n_axes
             if len(vals) != n:
                 raise FileFormatError(f"{source}: at joint_values.{mid}: module {mid} ({types[mid]}) has {n} joint axes, got {len(vals)} values")
+            for k, (v, (lo, hi)) in enumerate(zip(vals, t.axis_limits)):
+                if not np.isfinite(v) or v < lo - tol.angle or v > hi + tol.angle:
+                    raise FileFormatError(f"{source}: at joint_values.{mid}.{k}: {v!r} rad is not within the axis "
+                                          f"limits [{lo:.4g}, {hi:.4g}] rad")
             q[mid] = tuple(float(v) for v in vals)
         design = design._replace(joint_values=tuple((m.id, q.get(m.id, (0.0,) * cat[m.type].n_axes))
                                                     for m in design.modules if cat[m.type].n_axes))
@@ -232,9 +250,11 @@ def _load_json(path_or_text: str | Path | bytes, source: str | None = None) -> t
         p = Path(path_or_text)
         source = source or str(p)
         try:
-            text = p.read_text()
+            text = p.read_text(encoding="utf-8")
         except OSError as e:
             raise FileFormatError(f"{source}: cannot read: {e.strerror or e}") from None
+        except UnicodeDecodeError as e:
+            raise FileFormatError(f"{source}: not UTF-8 text (byte {e.start}); expected a JSON file") from None
     else:
         text, source = path_or_text, source or "<text>"
     try:

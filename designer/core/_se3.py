@@ -164,7 +164,7 @@ def poses_agree(T_a: np.ndarray, T_b: np.ndarray) -> bool:
 
 def is_rigid(T: np.ndarray, eps: float = 1e-6) -> bool:
     T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4):
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         return False
     R = T[:3, :3]
     return (
