@@ -156,3 +156,31 @@ def test_full_aim_with_inconsistent_matrix_refused():
     doc["matrix"][1][1] = 5
     with pytest.raises(FileFormatError, match="does not match the design section.*row L2, column J2"):
         design_from_aim_data(doc, "bad.json")
+
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def test_bare_aim_round_trip_with_a_multi_joint_type():
+    """A custom type with two internal joints: the bare AIM maps each joint
+    column onto the type's joint tree, not onto the first joint of its letter."""
+    from designer.core import load_catalog_file
+
+    cat = load_catalog_file(DATA / "arm2_catalog.json")
+    name = next(n for n in cat.names if n == "arm2")
+    t = cat[name]
+    d = Design(catalog=cat).place(name)
+    d = d.attach(name, t.ports[0].number, ("m1", t.ports[-1].number))
+    doc = aim_document(d)
+    bare = {k: doc[k] for k in ("format", "version", "links", "joints", "matrix")}
+    d2 = design_from_aim_data(bare, "bare", module_type=name, catalog=cat)
+    a, b = build_aim(d), build_aim(d2)
+    assert same_up_to_renumbering(aim_graph(a.matrix, a.link_types, a.joint_types),
+                                  aim_graph(b.matrix, b.link_types, b.joint_types))
+
+
+def test_many_rigid_cycles_are_refused_by_a_bounded_search():
+    """12 connectors on rigid loops that no twists close: refused with the
+    connectors named (the search is lazy and bounded, not all 4^12 designs)."""
+    with pytest.raises(FileFormatError, match=r"no choice of twists on the connectors of its rigid loops \(m1:4-m2:4"):
+        load(DATA / "many_rigid_cycles_aim.json")

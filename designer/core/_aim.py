@@ -13,13 +13,15 @@ import itertools
 from dataclasses import dataclass
 from typing import Any, Literal
 
+import networkx as nx
 import numpy as np
 import pydantic
 from pydantic import BaseModel, ConfigDict
 
 from ._catalog import Catalog, ModuleType, builtin_catalog
 from ._design import Design, LinkRef
-from ._errors import FileFormatError
+from ._errors import EditError, FileFormatError
+from ._forest import UnionFind
 from ._io import AIM_FORMAT, DesignSection, design_from_section, design_to_dict, pydantic_message
 
 
@@ -238,14 +240,22 @@ def design_from_bare_aim(doc: AimDocument, A: np.ndarray, source: str, *, module
             desc = ", ".join(f"{L[i]} ({doc.links[i].type})" for i in rows)
             raise FileFormatError(f"{source}: no module type in the catalog has links {desc} joined by joints of types "
                                   f"{[doc.joints[j].type for j, _, _ in js] or 'none'}")
-        t = cands[0]
-        # Map links: the joint's -1 link is its parent in the type.
-        names: dict[int, str] = {}
-        if not js:
-            names[rows[0]] = t.links[0].name
-        for j, a, b in js:
-            spec = next((s for s in t.joints if s.type == doc.joints[j].type), None)
-            names[a], names[b] = spec.parent, spec.child
+        # Map the group's links onto a type's links: the same tree of joints
+        # (directed from the -1 link to the 1 link), the same link and joint
+        # types, and, where possible, every port number written on a link one
+        # of that link's ports (this picks among symmetric matches).
+        t, names = cands[0], None
+        for strict_ports in (True, False):
+            for cand in cands:
+                names = _map_links(cand, rows, js, doc, A, connectors, strict_ports)
+                if names is not None:
+                    t = cand
+                    break
+            if names is not None:
+                break
+        if names is None:
+            raise FileFormatError(f"{source}: links {', '.join(L[i] for i in rows)} joined by "
+                                  f"{', '.join(doc.joints[j].label for j, _, _ in js)} match no catalog module type")
         for i in rows:
             module_of[i], link_name[i] = mid, names[i]
         modules.append((mid, t.name))
@@ -274,52 +284,107 @@ def design_from_bare_aim(doc: AimDocument, A: np.ndarray, source: str, *, module
     return design_from_section(sec, source, cat)
 
 
-def _choose_twists(cat: Catalog, modules, conns, source: str, budget: int = 4 ** 8) -> list[int]:
+def _map_links(t: ModuleType, rows: list[int], js, doc, A: np.ndarray, connectors, strict_ports: bool):
+    """Row index -> link name of type ``t``, or None if the group does not match."""
+    from networkx.algorithms.isomorphism import DiGraphMatcher
+
+    g = nx.DiGraph()
+    for i in rows:
+        ports = {int(A[i, j]) for j, a, b in connectors if i in (a, b)}
+        g.add_node(i, type=doc.links[i].type, ports=ports)
+    for j, a, b in js:
+        g.add_edge(a, b, type=doc.joints[j].type)
+    h = nx.DiGraph()
+    for link in t.links:
+        h.add_node(link.name, type=link.type, ports={p.number for p in t.ports if p.link == link.name})
+    for joint in t.joints:
+        h.add_edge(joint.parent, joint.child, type=joint.type)
+    if g.number_of_nodes() != h.number_of_nodes():
+        return None
+    gm = DiGraphMatcher(
+        g, h,
+        node_match=lambda x, y: x["type"] == y["type"] and (not strict_ports or x["ports"] <= y["ports"]),
+        edge_match=lambda x, y: x["type"] == y["type"],
+    )
+    for mapping in gm.isomorphisms_iter():
+        return dict(mapping)
+    return None
+
+
+def _twist_assignments(allowed: list[list[int]]):
+    """Twist tuples in order of how many are non-zero (0 where allowed),
+    generated lazily: the search stops long before 4^k for large k."""
+    n = len(allowed)
+    for r in range(n + 1):
+        for positions in itertools.combinations(range(n), r):
+            rest = [i for i in range(n) if i not in positions]
+            if any(0 not in allowed[i] for i in rest):
+                continue
+            for values in itertools.product(*[[v for v in allowed[i] if v] for i in positions]):
+                ks = [0] * n
+                for i, v in zip(positions, values):
+                    ks[i] = v
+                yield tuple(ks)
+
+
+def _choose_twists(cat: Catalog, modules, conns, source: str, budget: int = 20000) -> list[int]:
     """Twists for connectors: 0 unless a loop of rigid links needs others.
 
-    Searches the connectors that lie on cycles, fewest non-zero twists first,
-    and keeps the first assignment whose loops all close.
-    """
-    import networkx as nx
+    Searches the connectors on rigid loops' cycles, fewest non-zero twists
+    first (lazily, at most ``budget`` assignments), checking only the rigid
+    loops (fixed transforms: fast); the caller then builds the design with
+    the ordinary edits, which also solves any loop through joints."""
+    from ._kinematics import _rigid_chord_closes, compile_design, connectors_between, _connector_link
+    from ._design import Connection, Design, Module, PortRef, IDENTITY
 
-    g = nx.MultiGraph()
-    g.add_nodes_from(m for m, _ in modules)
-    for k, c in enumerate(conns):
-        g.add_edge(c["a"]["module"], c["b"]["module"], key=k)
-    on_cycle = set()
-    for comp in nx.biconnected_component_edges(g) if g.number_of_edges() else []:
-        comp = list(comp)
-        if len(comp) > 1:
-            for u, v in comp:
-                on_cycle.update(k for k, c in enumerate(conns) if {c["a"]["module"], c["b"]["module"]} == {u, v})
-    # Parallel connections between two modules are a cycle too.
-    for k, c in enumerate(conns):
-        if sum(1 for cc in conns if {cc["a"]["module"], cc["b"]["module"]} == {c["a"]["module"], c["b"]["module"]}) > 1:
-            on_cycle.add(k)
+    ids = [m for m, _ in modules]
+    uf = UnionFind(len(ids))
+    index = {m: i for i, m in enumerate(ids)}
+    for c in conns:
+        uf.union(index[c["a"]["module"]], index[c["b"]["module"]])
+    roots, seen = [], set()
+    for m in ids:
+        r = uf.find(index[m])
+        if r not in seen:
+            seen.add(r)
+            roots.append((m, IDENTITY))
+    base = Design(
+        modules=tuple(Module(m, t) for m, t in modules),
+        connections=tuple(Connection(PortRef(c["a"]["module"], c["a"]["port"]), PortRef(c["b"]["module"], c["b"]["port"]), 0)
+                          for c in conns),
+        roots=tuple(roots),
+        catalog=cat,
+    )
+    try:
+        model = compile_design(base)
+    except EditError as e:
+        raise FileFormatError(f"{source}: {e}") from None
+    rigid = [ch for ch in model.chords if ch.rigid]
     twists = [0] * len(conns)
-    cyc = sorted(on_cycle)
-    if not cyc:
+    if not rigid:
         return twists
-    allowed = [sorted(set(cat[dict(modules)[conns[k]["a"]["module"]]].twists) & set(cat[dict(modules)[conns[k]["b"]["module"]]].twists)) for k in cyc]
+    cyc = sorted({ci for ch in rigid for ci in [ch.connection] + connectors_between(
+        base, _connector_link(base, base.connections[ch.connection].a),
+        _connector_link(base, base.connections[ch.connection].b), skip=ch.connection)})
+    allowed = [sorted(set(cat[base.module(base.connections[k].a.module).type].twists)
+                      & set(cat[base.module(base.connections[k].b.module).type].twists)) for k in cyc]
     tried = 0
-    last_error = None
-    combos = sorted(itertools.product(*allowed), key=lambda ks: (sum(1 for x in ks if x), ks))
-    for ks in combos:
+    for ks in _twist_assignments(allowed):
         tried += 1
         if tried > budget:
             break
-        trial = list(twists)
+        conns_t = list(base.connections)
         for k, v in zip(cyc, ks):
-            trial[k] = v
-        sec = DesignSection(modules=[{"id": m, "type": t} for m, t in modules],
-                            connections=[{**c, "twist": t} for c, t in zip(conns, trial)])
-        try:
-            design_from_section(sec, source, cat)
-            return trial
-        except FileFormatError as e:
-            last_error = e
-    raise FileFormatError(f"{source}: no choice of connector twists closes the loops of this AIM "
-                          f"(tried {min(tried, budget)}); last attempt: {last_error}")
+            conns_t[k] = Connection(conns_t[k].a, conns_t[k].b, v)
+        trial = base._replace(connections=tuple(conns_t))
+        if all(_rigid_chord_closes(trial, ch) for ch in rigid):
+            for k, v in zip(cyc, ks):
+                twists[k] = v
+            return twists
+    labels = ", ".join(f"{c['a']['module']}:{c['a']['port']}-{c['b']['module']}:{c['b']['port']}"
+                       for c in (conns[k] for k in cyc))
+    raise FileFormatError(f"{source}: no choice of twists on the connectors of its rigid loops ({labels}) closes "
+                          f"them (tried {min(tried, budget)} assignments, fewest non-zero twists first)")
 
 
 def paper_fig3b_aim() -> dict:
