@@ -22,10 +22,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .core import DesignerError, aim_document, build_aim, design_document, dumps, load, metrics
+from .core import (
+    DesignerError,
+    aim_document,
+    build_aim,
+    design_document,
+    dumps,
+    load,
+    metrics,
+)
 from .core._aim import design_from_aim_data
-from .core._io import _load_json
 from .core._errors import FileFormatError
+from .core._io import _load_json
 
 MESH_DIR = Path(__file__).resolve().parent.parent / "static_meshes"
 
@@ -112,9 +120,9 @@ def cmd_fk(a) -> int:
 
 
 def cmd_export_urdf(a) -> int:
-    from .core._urdf import export_urdf
-
     import os
+
+    from .core._urdf import export_urdf
 
     d = _load(a.file, a.catalog)
     out = Path(a.output)

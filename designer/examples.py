@@ -8,7 +8,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .core import Design, aim_document, design_document, design_from_aim_data, dumps, paper_fig3b_aim
+from .core import (
+    Design,
+    aim_document,
+    design_document,
+    design_from_aim_data,
+    dumps,
+    paper_fig3b_aim,
+)
 from .core._io import load
 
 EXAMPLES_DIR = Path(__file__).resolve().parent.parent / "examples"

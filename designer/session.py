@@ -26,8 +26,19 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .core import (
-    Catalog, Design, DesignerError, EditError, PortRef, aim_document, build_aim, builtin_catalog, design_document,
-    dumps, load, metrics, model_of,
+    Catalog,
+    Design,
+    DesignerError,
+    EditError,
+    PortRef,
+    aim_document,
+    build_aim,
+    builtin_catalog,
+    design_document,
+    dumps,
+    load,
+    metrics,
+    model_of,
 )
 
 DEFAULT_AUTOSAVE = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state")) / "modular-designer" / "autosave.json"

@@ -37,3 +37,15 @@ def joint_values(draw, design: Design):
     lim = design.axis_limits()
     vals = [draw(st.floats(float(lo), float(hi), allow_nan=False)) for lo, hi in lim]
     return design.with_q_vector(np.array(vals))
+
+
+def loop_design():
+    """Three RobMAT modules closed into a ring through their wrists, an arm with a tool on the ring."""
+    return (
+        Design().place("robmat")
+        .attach("robmat", 1, ("m1", 4))
+        .attach("robmat", 1, ("m2", 4))
+        .connect(("m1", 2), ("m3", 6), twist=1)
+        .attach("robmat", 1, ("m2", 5))
+        .attach("tool", 1, ("m4", 4))
+    )

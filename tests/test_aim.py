@@ -10,7 +10,14 @@ import pytest
 from hypothesis import given, settings
 
 from designer.core import (
-    Design, FileFormatError, aim_document, build_aim, design_document, design_from_aim_data, dumps, load,
+    Design,
+    FileFormatError,
+    aim_document,
+    build_aim,
+    design_document,
+    design_from_aim_data,
+    dumps,
+    load,
     paper_fig3b_aim,
 )
 from designer.core._schema import json_schemas

@@ -5,7 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from designer.core import CatalogError, builtin_catalog, load_catalog_file, parse_module_type
+from designer.core import (
+    CatalogError,
+    builtin_catalog,
+    load_catalog_file,
+    parse_module_type,
+)
 from designer.core._se3 import twist_from_point
 
 L, W = 0.12, 0.05

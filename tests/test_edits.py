@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
-from designer.core import Design, EditError, LoopClosureError, PortRef, builtin_catalog, load_catalog_file
+from designer.core import (
+    Design,
+    EditError,
+    LoopClosureError,
+    PortRef,
+    builtin_catalog,
+    load_catalog_file,
+)
 from designer.examples import fig3b_ring
 
 from .strategies import tree_designs

@@ -7,9 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from designer.core import Design, LinkRef, model_of, solve_closure, tol
-from designer.core import _se3
+from designer.core import Design, LinkRef, _se3, model_of, solve_closure, tol
 from designer.core._ik import IKResult, moving_axes, solve_ik
+
+from .strategies import loop_design
 
 
 def random_q(model, rng):
@@ -119,17 +120,6 @@ def test_link_without_axes_and_result_is_frozen():
 
 
 # ------------------------------------------------------------ loops
-def loop_design():
-    """Three RobMAT modules closed into a ring through their wrists (3 DOF), an arm on the ring."""
-    return (
-        Design().place("robmat")
-        .attach("robmat", 1, ("m1", 4))
-        .attach("robmat", 1, ("m2", 4))
-        .connect(("m1", 2), ("m3", 6), twist=1)
-        .attach("robmat", 1, ("m2", 5))
-        .attach("tool", 1, ("m4", 4))
-    )
-
 
 def closed_random_q(model, rng):
     while True:

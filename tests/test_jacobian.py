@@ -7,8 +7,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from designer.core import Design, LinkRef, builtin_catalog, model_of, parse_module_type
-from designer.core import _se3
+from designer.core import (
+    Design,
+    LinkRef,
+    _se3,
+    builtin_catalog,
+    model_of,
+    parse_module_type,
+)
 from designer.core._jacobian import (
     body_jacobian,
     geometric_jacobian,

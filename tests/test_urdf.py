@@ -15,9 +15,21 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import designer.core as core
-from designer.core import Design, EditError, builtin_catalog, model_of, parse_module_type
-from designer.core import _se3
-from designer.core._urdf import UrdfExport, UrdfExportError, export_urdf, mesh_filename_handler, rpy_from_matrix
+from designer.core import (
+    Design,
+    EditError,
+    _se3,
+    builtin_catalog,
+    model_of,
+    parse_module_type,
+)
+from designer.core._urdf import (
+    UrdfExport,
+    UrdfExportError,
+    export_urdf,
+    mesh_filename_handler,
+    rpy_from_matrix,
+)
 
 yourdfpy = pytest.importorskip("yourdfpy")
 

@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from designer.core import Design, LinkRef, builtin_catalog, model_of, tol
-from designer.core import _se3
-from designer.core._workspace import Workspace, convex_hull_volume, sample_workspace, write_ply
+from designer.core import Design, LinkRef, _se3, builtin_catalog, model_of, tol
+from designer.core._workspace import (
+    Workspace,
+    convex_hull_volume,
+    sample_workspace,
+    write_ply,
+)
+
+from .strategies import loop_design
 
 
 def wrist_and_radius(type_name="robmat"):
@@ -106,16 +112,6 @@ def test_ply_round_trip(tmp_path, binary):
 
 
 # ------------------------------------------------------------ loops
-def loop_design():
-    return (
-        Design().place("robmat")
-        .attach("robmat", 1, ("m1", 4))
-        .attach("robmat", 1, ("m2", 4))
-        .connect(("m1", 2), ("m3", 6), twist=1)
-        .attach("robmat", 1, ("m2", 5))
-        .attach("tool", 1, ("m4", 4))
-    )
-
 
 def test_loops_hold_keeps_every_sample_closed():
     d = loop_design()

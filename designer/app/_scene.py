@@ -173,7 +173,3 @@ class SceneView:
             n.frame.wxyz = wxyz[k]
             n.frame.position = poses[i, :3, 3]
         return int(idx.size)
-
-    def link_node(self, module: str, link_index: int) -> str | None:
-        nodes = self._links.get((module, link_index))
-        return nodes.frame.name if nodes else None

@@ -4,17 +4,42 @@ Nothing here imports viser (a test keeps it so).
 """
 
 from ._aim import AIM, aim_document, build_aim, design_from_aim_data, paper_fig3b_aim
-from ._catalog import Catalog, CatalogFile, ModuleType, builtin_catalog, load_catalog_file, parse_module_type
+from ._catalog import (
+    Catalog,
+    CatalogFile,
+    ModuleType,
+    builtin_catalog,
+    load_catalog_file,
+    parse_module_type,
+)
 from ._design import Connection, Design, JointRef, Layout, LinkRef, Module, PortRef
-from ._errors import CatalogError, DesignerError, EditError, FileFormatError, LoopClosureError
+from ._errors import (
+    CatalogError,
+    DesignerError,
+    EditError,
+    FileFormatError,
+    LoopClosureError,
+)
 from ._graph import kinematic_graph, metrics, module_graph, repeated_pattern
-from ._io import design_document, design_to_dict, dumps, load
-from ._kinematics import KinematicModel, compile_design, forward_kinematics_design, model_of, solve_closure
-from ._tolerance import Tolerance, tol
-from ._jacobian import body_jacobian, link_manipulability, manipulability, point_jacobian, space_jacobian
 from ._ik import IKResult, solve_ik
-from ._workspace import Workspace, sample_workspace, write_ply
+from ._io import design_document, design_to_dict, dumps, load
+from ._jacobian import (
+    body_jacobian,
+    link_manipulability,
+    manipulability,
+    point_jacobian,
+    space_jacobian,
+)
+from ._kinematics import (
+    KinematicModel,
+    compile_design,
+    forward_kinematics_design,
+    model_of,
+    solve_closure,
+)
+from ._tolerance import Tolerance, tol
 from ._urdf import CutConnection, UrdfExport, export_urdf
+from ._workspace import Workspace, sample_workspace, write_ply
 
 __all__ = [
     "AIM", "Catalog", "CatalogError", "CatalogFile", "Connection", "Design", "DesignerError", "EditError",

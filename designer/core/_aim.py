@@ -22,7 +22,13 @@ from ._catalog import Catalog, ModuleType, builtin_catalog
 from ._design import Design, LinkRef
 from ._errors import EditError, FileFormatError
 from ._forest import UnionFind
-from ._io import AIM_FORMAT, DesignSection, design_from_section, design_to_dict, pydantic_message
+from ._io import (
+    AIM_FORMAT,
+    DesignSection,
+    design_from_section,
+    design_to_dict,
+    pydantic_message,
+)
 
 
 @dataclass(frozen=True)
@@ -334,8 +340,13 @@ def _choose_twists(cat: Catalog, modules, conns, source: str, budget: int = 2000
     first (lazily, at most ``budget`` assignments), checking only the rigid
     loops (fixed transforms: fast); the caller then builds the design with
     the ordinary edits, which also solves any loop through joints."""
-    from ._kinematics import _rigid_chord_closes, compile_design, connectors_between, _connector_link
-    from ._design import Connection, Design, Module, PortRef, IDENTITY
+    from ._design import IDENTITY, Connection, Design, Module, PortRef
+    from ._kinematics import (
+        _connector_link,
+        _rigid_chord_closes,
+        compile_design,
+        connectors_between,
+    )
 
     ids = [m for m, _ in modules]
     uf = UnionFind(len(ids))

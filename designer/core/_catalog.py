@@ -342,10 +342,6 @@ class Catalog:
         out.mates = self.mates
         return out
 
-    def by_link_type(self, code: str) -> list[ModuleType]:
-        return [t for t in self._types.values() if any(l.type == code for l in t.links)]
-
-
 def _format_validation_error(source: str, err: pydantic.ValidationError) -> str:
     lines = [f"{source}: invalid catalog data"]
     for e in err.errors():

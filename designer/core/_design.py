@@ -153,9 +153,6 @@ class Design:
         t = self.type_of(module_id)
         return [p for p in t.port_numbers if PortRef(module_id, p) not in self._port_use]
 
-    def neighbours(self, module_id: str) -> list[str]:
-        return [c.other(module_id).module for c in self.connections if c.touches(module_id)]
-
     @cached_property
     def molecules(self) -> list[list[str]]:
         """Module ids of each molecule (connected component), in design order."""
@@ -352,7 +349,9 @@ class Design:
         joints is solved for joint values that close it. Across two molecules
         the second is moved onto the first.
         """
-        from ._kinematics import check_new_connection  # local: kinematics imports this module
+        from ._kinematics import (
+            check_new_connection,  # local: kinematics imports this module
+        )
 
         a = PortRef(*a) if not isinstance(a, PortRef) else a
         b = PortRef(*b) if not isinstance(b, PortRef) else b

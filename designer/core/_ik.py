@@ -42,7 +42,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _se3
-from ._jacobian import _check_link, _check_q, geometric_jacobian, path_axes, space_jacobian
+from ._jacobian import (
+    _check_link,
+    _check_q,
+    geometric_jacobian,
+    path_axes,
+    space_jacobian,
+)
 from ._tolerance import tol
 
 __all__ = ["IKResult", "moving_axes", "solve_ik"]

@@ -69,7 +69,7 @@ class Workspace:
             "n_samples": int(self.n_samples),
             "n_points": self.n_points,
             "n_rejected": int(self.n_rejected),
-            "loops": self.loops,
+            "joint_loops": self.loops,  # how closed chains were sampled ("none": the design has none)
             "sampled_axes": list(self.sampled_axes),
             "bbox_min_m": [float(x) for x in self.bbox_min] if self.n_points else None,
             "bbox_max_m": [float(x) for x in self.bbox_max] if self.n_points else None,

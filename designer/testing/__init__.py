@@ -24,7 +24,6 @@ browser page does, for any viser app::
         client.wait_for(lambda: client.has_scene_node("/design/m1"))
 """
 
-from ._harness import DesignerHarness, DesignerPage, PageAim, parse_aim_markdown, parse_metrics_markdown
 from ._client import (
     ByteMark,
     FileDownload,
@@ -34,6 +33,13 @@ from ._client import (
     ViserTestClient,
     decode_frame,
     look_at_wxyz,
+)
+from ._harness import (
+    DesignerHarness,
+    DesignerPage,
+    PageAim,
+    parse_aim_markdown,
+    parse_metrics_markdown,
 )
 
 __all__ = [
