@@ -38,13 +38,22 @@ from .core._io import _load_json
 MESH_DIR = Path(__file__).resolve().parent.parent / "static_meshes"
 
 
-def _load(path: str, catalog_path: str | None = None):
-    cat = None
-    if catalog_path:
-        from .core import load_catalog_file
+def _catalog(catalog_path: str | None):
+    """The built-in catalog plus a user's file, saying which built-ins it replaces."""
+    if not catalog_path:
+        return None
+    from .core import builtin_catalog, load_catalog_file
 
-        cat = load_catalog_file(catalog_path)
-    return load(Path(path), catalog=cat)
+    cat = load_catalog_file(catalog_path)
+    builtin = builtin_catalog()
+    for name in builtin.names:
+        if cat[name] is not builtin[name]:
+            print(f"note: {catalog_path} replaces the built-in module type {name!r}", file=sys.stderr)
+    return cat
+
+
+def _load(path: str, catalog_path: str | None = None):
+    return load(Path(path), catalog=_catalog(catalog_path))
 
 
 def cmd_aim(a) -> int:
@@ -57,11 +66,7 @@ def cmd_aim(a) -> int:
 
 
 def cmd_import_aim(a) -> int:
-    cat = None
-    if a.catalog:
-        from .core import load_catalog_file
-
-        cat = load_catalog_file(a.catalog)
+    cat = _catalog(a.catalog)
     data, source = _load_json(Path(a.aim))
     if not isinstance(data, dict):
         raise FileFormatError(f"{source}: expected a JSON object")

@@ -126,11 +126,30 @@ class DesignerApp:
         self.server.stop()
 
 
+def _lock_autosave(path: Path):
+    """One designer per autosave file: two writing the same file would each
+    overwrite the other's work."""
+    import fcntl
+
+    from ..core import DesignerError
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    f = open(path.with_name(path.name + ".lock"), "w")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        raise DesignerError(f"another designer is already using the autosave file {path}; "
+                            "stop it or pass --autosave PATH") from None
+    return f
+
+
 def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None = None,
           autosave: str | None = None, catalog_file: str | None = None, examples_dir: str | None = None) -> int:
     """``designer serve``: start the designer and run until interrupted."""
     catalog = load_catalog_file(catalog_file) if catalog_file else None
     autosave_path = Path(autosave) if autosave else DEFAULT_AUTOSAVE
+    lock = _lock_autosave(autosave_path)  # held until the process ends
     if design_file:
         design = load(Path(design_file), catalog=catalog)
         if autosave_path.exists():
@@ -159,4 +178,5 @@ def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None 
     finally:
         app.stop()
         print("stopped; the design is saved in", autosave_path)
+        lock.close()
     return 0
