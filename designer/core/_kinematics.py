@@ -32,7 +32,7 @@ from ._forest import UnionFind
 from ._tolerance import tol
 
 K_MAX = 3  # most axes any internal joint has (spherical)
-FK_CHUNK = 256  # configurations per batched walk (bench/bench_fk.py measures the effect)
+FK_CHUNK = 512  # configurations per batched walk (bench/bench_fk.py measures the effect)
 
 
 def _screw_frame(S: np.ndarray) -> tuple[np.ndarray, int, float]:
