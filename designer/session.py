@@ -196,13 +196,12 @@ class Session:
 
     def attach(self, type_name: str, port: int, to, *, twist: int = 0, module_id: str | None = None) -> Design:
         """Attach a new module; the new module is ``design.modules[-1]``."""
-        to = PortRef(*to) if not isinstance(to, PortRef) else to
+        to = PortRef.of(to)
         return self.apply(lambda d: d.attach(type_name, port, to, twist=twist, module_id=module_id),
                           f"attach {type_name} port {port} to {to}")
 
     def connect(self, a, b, *, twist: int = 0) -> Design:
-        a = PortRef(*a) if not isinstance(a, PortRef) else a
-        b = PortRef(*b) if not isinstance(b, PortRef) else b
+        a, b = PortRef.of(a), PortRef.of(b)
         return self.apply(lambda d: d.connect(a, b, twist=twist), f"connect {a} to {b}")
 
     def removal_plan(self, module_id: str) -> list[str]:

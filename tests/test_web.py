@@ -169,7 +169,7 @@ def test_remove_says_what_floats_away(harness):
     page.open_example("fig4_four_chain")
     page.click_module("m2")
     text = page.remove_selected(confirm=False)
-    assert "m2" in text and "m3, m4" in text
+    assert text == "Remove **m2** and what would float away with it: **m3, m4**?"
     assert page.metrics()["modules"] == 4  # cancelled
     page.click_module("m2")
     page.remove_selected(confirm=True)

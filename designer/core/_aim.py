@@ -94,16 +94,11 @@ def build_aim(design: Design) -> AIM:
 
 
 # ------------------------------------------------------------- AIM JSON
-class _Strict(BaseModel):
+class AimEntry(BaseModel):
+    """A link or a joint of an AIM file: a label and a type; other keys
+    (module, port ends, axes...) are kept for other programs and ignored."""
+
     model_config = ConfigDict(extra="allow")
-
-
-class AimLink(_Strict):
-    label: str
-    type: str
-
-
-class AimJoint(_Strict):
     label: str
     type: str
 
@@ -112,8 +107,8 @@ class AimDocument(BaseModel):
     model_config = ConfigDict(extra="allow")
     format: Literal["modular-designer/aim"]
     version: Literal[1]
-    links: list[AimLink]
-    joints: list[AimJoint]
+    links: list[AimEntry]
+    joints: list[AimEntry]
     matrix: list[list[int]]
     design: DesignSection | None = None
 

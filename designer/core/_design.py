@@ -48,6 +48,11 @@ class PortRef:
     def __str__(self) -> str:
         return f"{self.module}:{self.port}"
 
+    @classmethod
+    def of(cls, ref: "PortRef | tuple[str, int]") -> "PortRef":
+        """A PortRef from a PortRef or a (module, port) pair."""
+        return ref if isinstance(ref, PortRef) else cls(*ref)
+
 
 @dataclass(frozen=True)
 class Module:
@@ -325,7 +330,7 @@ class Design:
         module_id: str | None = None,
     ) -> "Design":
         """Attach a new module by its ``port`` to the free port ``to`` of a placed one."""
-        to = PortRef(*to) if not isinstance(to, PortRef) else to
+        to = PortRef.of(to)
         t = self._check_type(type_name)
         self.module(to.module)
         self._check_port(to)
@@ -353,8 +358,7 @@ class Design:
             check_new_connection,  # local: kinematics imports this module
         )
 
-        a = PortRef(*a) if not isinstance(a, PortRef) else a
-        b = PortRef(*b) if not isinstance(b, PortRef) else b
+        a, b = PortRef.of(a), PortRef.of(b)
         self.module(a.module)
         self.module(b.module)
         self._check_port(a)
