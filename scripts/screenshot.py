@@ -24,17 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
+
 LINKS = [f"/design/m{i}/{link}" for i in range(1, 5) for link in ("base", "end")]
 
 
