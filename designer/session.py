@@ -7,9 +7,10 @@ saving, and telling listeners) or raises the ``DesignerError`` with the
 design unchanged. It is safe to call from many threads at once (browser
 events arrive on a thread pool): edits are serialised by one lock.
 
-Joint-value edits from a dragged slider are coalesced: consecutive joint
-moves form one undo step, so undo after a drag returns to the pose before
-the drag, not one slider tick back.
+Joint-value edits from a dragged slider are coalesced: consecutive moves of
+the same axis, each less than ``drag_gap`` seconds after the last, form one
+undo step, so undo after a drag returns to the pose before the drag, not
+one slider tick back.
 """
 
 from __future__ import annotations
@@ -84,6 +85,8 @@ class Session:
         self._listeners: list[Listener] = []
         self._history_limit = history_limit
         self._coalesce_pose = False
+        self._last_pose: tuple[tuple[str, ...], float] | None = None
+        self.drag_gap = 1.0  # seconds: joint moves further apart are separate undo steps
         self.autosave_path = Path(autosave) if autosave else None
         self._pose_save_interval = pose_save_interval
         self._save_timer: threading.Timer | None = None
@@ -155,12 +158,17 @@ class Session:
             after = edit(before)  # raises DesignerError: nothing changed
             if after == before and after.catalog is before.catalog:
                 return before
-            coalesce = coalesce and kind == "pose" and self._coalesce_pose and self._undo
+            now = time.monotonic()
+            # A drag: moves of the same axes, each within a second of the last.
+            coalesce = (coalesce and kind == "pose" and self._coalesce_pose and bool(self._undo)
+                        and self._last_pose is not None and self._last_pose[0] == axes
+                        and now - self._last_pose[1] < self.drag_gap)
             if not coalesce:
                 self._undo.append((before, description))
                 del self._undo[: max(0, len(self._undo) - self._history_limit)]
             self._redo.clear()
             self._coalesce_pose = kind == "pose"
+            self._last_pose = (axes, now) if kind == "pose" else None
             self._design = after
             self._changed(Change(after, kind, description, origin, axes, before))
             return after

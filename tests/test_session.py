@@ -87,3 +87,18 @@ def test_reopening_with_another_catalog_is_a_change(tmp_path):
     other = Design(catalog=builtin_catalog().with_types([]))
     s.replace(other, "open")
     assert s.design.catalog is other.catalog and s.can_undo()
+
+
+def test_moves_of_other_axes_or_after_a_pause_are_separate_steps():
+    s = Session(fig4_chain(1))
+    s.set_joint_values({"J1_q1": 0.1})
+    s.set_joint_values({"J1_q1": 0.2})  # same drag
+    s.set_joint_values({"J3_q1": 0.3})  # another slider: a new step
+    s.drag_gap = 0.0
+    s.set_joint_values({"J3_q1": 0.4})  # after a pause: a new step
+    s.undo()
+    assert np.isclose(s.design.q_vector()[3], 0.3)
+    s.undo()
+    assert np.isclose(s.design.q_vector()[3], 0.0) and np.isclose(s.design.q_vector()[0], 0.2)
+    s.undo()
+    assert np.allclose(s.design.q_vector(), 0.0)
