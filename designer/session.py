@@ -132,7 +132,7 @@ class Session:
         """Metrics of the current design. They depend on structure only, so
         they are kept per structure (pose changes, undo and redo reuse them)."""
         d = self._design
-        key = (d.modules, d.connections, tuple(r for r, _ in d.roots))
+        key = (id(d.catalog), d.modules, d.connections, tuple(r for r, _ in d.roots))
         cache = self._metrics_cache
         if key in cache:
             cache[key] = cache.pop(key)  # most recently used last
