@@ -272,11 +272,6 @@ class Session:
             self._changed(Change(design, "structure", f"{verb} {desc}", before=before))
             return design
 
-    def end_drag(self) -> None:
-        """The next joint move starts a new undo step."""
-        with self._lock:
-            self._coalesce_pose = False
-
     # -------------------------------------------------------- files out
     def design_json(self) -> str:
         return dumps(design_document(self._design, title=self.title))
