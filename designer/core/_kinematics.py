@@ -473,19 +473,12 @@ def close_loops(design: Design, held: list[int]) -> Design:
     return design.with_q_vector(q)
 
 
-def closing_twists(design: Design, a: PortRef, b: PortRef, poses) -> list[int]:
-    """Twists k for which docking a to b would close at the current pose."""
-    out = []
+def closing_twists(design: Design, a: PortRef, b: PortRef, T_a_b: np.ndarray) -> list[int]:
+    """Twists k for which docking port a to port b gives ``T_a_b``, the
+    transform the rest of the rigid loop already fixes between their links."""
     ta, tb = design.type_of(a.module), design.type_of(b.module)
-    la = (a.module, ta.link_index(ta.port(a.port).link))
-    lb = (b.module, tb.link_index(tb.port(b.port).link))
-    for k in range(4):
-        if k not in ta.twists or k not in tb.twists:
-            continue
-        T = poses[la] @ _se3.docking_transform(ta.port(a.port).matrix, tb.port(b.port).matrix, k)
-        if _se3.poses_agree(T, poses[lb]):
-            out.append(k)
-    return out
+    return [k for k in range(4) if k in ta.twists and k in tb.twists and _se3.poses_agree(
+        _se3.docking_transform(ta.port(a.port).matrix, tb.port(b.port).matrix, k), T_a_b)]
 
 
 def _closing_changes(candidate: Design, chord: Chord, model: KinematicModel, limit: int = 8) -> list[tuple[int, int, int]]:
@@ -555,14 +548,9 @@ def check_new_connection(before: Design, candidate: Design) -> Design:
     if chord.rigid:  # compare along the connections alone: no joint value enters
         T_path = rigid_path_transform(candidate, model.links[chord.link_a], model.links[chord.link_b], skip=last)
         d, ang = _se3.pose_error(chord.T_A_B, T_path)
-    else:
-        poses = model.fk(candidate.q_vector())
-        d, ang = _se3.pose_error(poses[chord.link_a] @ chord.T_A_B, poses[chord.link_b])
-    if chord.rigid:
         if d <= tol.position and ang <= tol.angle:
             return candidate
-        before_poses = forward_kinematics_design(before)
-        ks = closing_twists(before, c.a, c.b, before_poses)
+        ks = closing_twists(candidate, c.a, c.b, T_path)
         if ks:
             hint = f"; twist {', '.join(map(str, ks))} would close it"
         else:
@@ -579,6 +567,8 @@ def check_new_connection(before: Design, candidate: Design) -> Design:
             f"{where}: this loop holds only rigid links and its port frames are {_describe_error(d, ang)}{hint}",
             d, ang, ks,
         )
+    poses = model.fk(candidate.q_vector())
+    d, ang = _se3.pose_error(poses[chord.link_a] @ chord.T_A_B, poses[chord.link_b])
     q, err = solve_closure(model, candidate.q_vector(), held=())
     if err > tol.closure * 10:
         raise LoopClosureError(
