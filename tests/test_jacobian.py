@@ -31,8 +31,8 @@ def _vee(M: np.ndarray) -> np.ndarray:
     return np.array([M[2, 1], M[0, 2], M[1, 0], M[0, 3], M[1, 3], M[2, 3]])
 
 
-def fd_space(model, q, link, h=1e-6):
-    """Column i: vee((T(q + h e_i) - T(q - h e_i)) / 2h @ T(q)^-1)."""
+def _fd(model, q, link, h, frame):
+    """Central differences of T(q): column i is vee(dT T^-1) (space) or vee(T^-1 dT) (body)."""
     T_inv = _se3.inv(model.fk(q)[link])
     J = np.zeros((6, model.n_axes))
     for i in range(model.n_axes):
@@ -40,19 +40,16 @@ def fd_space(model, q, link, h=1e-6):
         qp[i] += h
         qm[i] -= h
         dT = (model.fk(qp)[link] - model.fk(qm)[link]) / (2 * h)
-        J[:, i] = _vee(dT @ T_inv)
+        J[:, i] = _vee(dT @ T_inv if frame == "space" else T_inv @ dT)
     return J
+
+
+def fd_space(model, q, link, h=1e-6):
+    return _fd(model, q, link, h, "space")
 
 
 def fd_body(model, q, link, h=1e-6):
-    T_inv = _se3.inv(model.fk(q)[link])
-    J = np.zeros((6, model.n_axes))
-    for i in range(model.n_axes):
-        qp, qm = q.copy(), q.copy()
-        qp[i] += h
-        qm[i] -= h
-        J[:, i] = _vee(T_inv @ (model.fk(qp)[link] - model.fk(qm)[link]) / (2 * h))
-    return J
+    return _fd(model, q, link, h, "body")
 
 
 def fd_point(model, q, link, point, h=1e-6):

@@ -17,7 +17,6 @@ from hypothesis import strategies as st
 import designer.core as core
 from designer.core import (
     Design,
-    EditError,
     _se3,
     builtin_catalog,
     model_of,
@@ -30,6 +29,8 @@ from designer.core._urdf import (
     mesh_filename_handler,
     rpy_from_matrix,
 )
+
+from .strategies import tree_designs
 
 yourdfpy = pytest.importorskip("yourdfpy")
 
@@ -265,40 +266,8 @@ def test_rpy_round_trip_including_near_gimbal_lock(r, p, y, eps):
 
 
 # ------------------------------------------------------- random trees
-TYPES = ("robmat", "robmat", "robmat", "platform", "tool")
-
-
-@st.composite
-def random_rigid(draw):
-    a = draw(st.lists(st.floats(-math.pi, math.pi), min_size=3, max_size=3))
-    p = draw(st.lists(st.floats(-1, 1), min_size=3, max_size=3))
-    return _se3.translation(p) @ _se3.rot_z(a[0]) @ _se3.rot_y(a[1]) @ _se3.rot_x(a[2])
-
-
-@st.composite
-def tree_designs(draw, max_modules: int = 9):
-    """Random colonies of trees: random types at random free ports with random twists."""
-    d = Design()
-    for _ in range(draw(st.integers(1, 2))):
-        pose = draw(st.one_of(st.none(), random_rigid()))
-        d = d.place(draw(st.sampled_from(TYPES)), T_world_root=pose)
-        for _ in range(draw(st.integers(0, max_modules - 1))):
-            hosts = [m.id for m in d.modules if d.free_ports(m.id)]
-            if not hosts:
-                break
-            host = draw(st.sampled_from(hosts))
-            port = draw(st.sampled_from(d.free_ports(host)))
-            t = draw(st.sampled_from(TYPES))
-            new_port = draw(st.sampled_from(d.catalog[t].port_numbers))
-            try:
-                d = d.attach(t, new_port, (host, port), twist=draw(st.integers(0, 3)))
-            except EditError:
-                pass
-    return d
-
-
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(design=tree_designs(), seed=st.integers(0, 2**32 - 1))
+@given(design=tree_designs(max_modules=9, max_molecules=2, root_poses=True), seed=st.integers(0, 2**32 - 1))
 def test_random_tree_designs_match_the_model(design, seed, tmp_path):
     model = model_of(design)
     assert not model.chords
