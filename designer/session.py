@@ -116,7 +116,9 @@ class Session:
         return lambda: self._listeners.remove(listener)
 
     # ---------------------------------------------------------- derived
-    def _cached(self, key: str, fn):
+    def derived(self, key: str, fn):
+        """``fn(design)`` for the current design, computed once per design
+        (views shared by every browser call it instead of recomputing)."""
         d = self._design
         hit = self._derived.get(key)
         if hit is not None and hit[0] is d:
@@ -126,7 +128,7 @@ class Session:
         return val
 
     def aim(self):
-        return self._cached("aim", build_aim)
+        return self.derived("aim", build_aim)
 
     def metrics(self) -> dict:
         """Metrics of the current design. They depend on structure only, so
@@ -144,7 +146,7 @@ class Session:
         return val
 
     def poses(self) -> np.ndarray:
-        return self._cached("poses", lambda d: model_of(d).fk(d.q_vector()))
+        return self.derived("poses", lambda d: model_of(d).fk(d.q_vector()))
 
     # ------------------------------------------------------------ edits
     def apply(self, edit: Callable[[Design], Design], description: str, *, kind: str = "structure",

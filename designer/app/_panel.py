@@ -365,7 +365,7 @@ class ClientPanel:
                     self.aim_md.content = (f"**AIM**: {len(aim.link_labels)} x {len(aim.joint_labels)}, too large to show "
                                            "as a table here; download it as AIM JSON from the Files tab.")
                 self.metrics_md.content = metrics_markdown(s.metrics())
-                self.graph_html.content = graph_svg(d)
+                self.graph_html.content = s.derived("graph_svg", graph_svg)
                 self._sync_sliders(d)
                 self._show_selection()
             self._set_slider_values(d, None if structure else only_axes)
