@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._resources import MESH_DIR
 from .core import (
     DesignerError,
     aim_document,
@@ -34,8 +35,6 @@ from .core import (
 from .core._aim import design_from_aim_data
 from .core._errors import FileFormatError
 from .core._io import _load_json
-
-MESH_DIR = Path(__file__).resolve().parent.parent / "static_meshes"
 
 
 def _catalog(catalog_path: str | None):
@@ -197,7 +196,10 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     p = argparse.ArgumentParser(prog="designer", description="Modular Designer: modular robot configurations, AIM, kinematics.")
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
     def add(name, fn, help_, file=True):

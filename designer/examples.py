@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ._resources import EXAMPLES_DIR
 from .core import (
     Design,
     aim_document,
@@ -17,8 +18,6 @@ from .core import (
     paper_fig3b_aim,
 )
 from .core._io import load
-
-EXAMPLES_DIR = Path(__file__).resolve().parent.parent / "examples"
 
 
 def fig3b_ring(module_type: str = "robmat") -> Design:

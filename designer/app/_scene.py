@@ -18,9 +18,9 @@ import trimesh
 import viser
 import viser.transforms as vtf
 
+from .._resources import MESH_DIR
 from ..core import Design, LinkRef, model_of
 
-MESH_DIR = Path(__file__).resolve().parent.parent.parent / "static_meshes"
 PORT_RADIUS = 0.007
 FREE_PORT_COLOR = (40, 200, 90)
 
