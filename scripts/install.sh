@@ -1,21 +1,78 @@
 #!/usr/bin/env bash
 # Install everything Modular Designer and its tests need on a fresh Debian/Ubuntu machine:
-# Debian's chromium (for the real-browser test; never a downloaded browser) and the
-# package itself with its test extras.
+#   - a virtual environment .venv in the repository, with Python 3.11 (the system Python
+#     of Debian 12 is "externally managed": pip refuses to install into it; python3-venv
+#     comes from apt when venv/ensurepip is missing),
+#   - Debian's chromium for the real-browser test (never a downloaded browser),
+#   - the package itself, editable, with its test extras, into .venv.
+# Run it again at any time: it reuses a working .venv.
+# PYTHON=/path/to/python3.11 picks the interpreter (default: python3.11, else python3).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if ! command -v chromium >/dev/null 2>&1; then
-  SUDO=""
-  if [ "$(id -u)" != "0" ]; then SUDO="sudo"; fi
-  if command -v apt-get >/dev/null 2>&1; then
+SUDO=""
+if [ "$(id -u)" != "0" ]; then SUDO="sudo"; fi
+APT_UPDATED=""
+apt_install() {  # apt_install PACKAGE...
+  if ! command -v apt-get >/dev/null 2>&1; then
+    return 1
+  fi
+  if [ -z "$APT_UPDATED" ]; then
     $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null
-  else
+    APT_UPDATED=1
+  fi
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "$@" >/dev/null
+}
+
+# --- Python 3.11 -------------------------------------------------------------------
+is_py311() { "$1" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' >/dev/null 2>&1; }
+find_py311() {
+  for candidate in python3.11 python3; do
+    if command -v "$candidate" >/dev/null 2>&1 && is_py311 "$candidate"; then echo "$candidate"; return; fi
+  done
+}
+PY="${PYTHON:-$(find_py311)}"
+if [ -z "$PY" ] && [ -z "${PYTHON:-}" ] && command -v apt-get >/dev/null 2>&1; then
+  # A minimal Debian 12 may come without Python; its python3 is 3.11.
+  echo "no Python 3.11 found; installing python3 and python3-venv with apt"
+  apt_install python3 python3-venv || true
+  PY="$(find_py311)"
+fi
+if [ -z "$PY" ] || ! is_py311 "$PY"; then
+  echo "error: Modular Designer needs Python 3.11 (tried: ${PY:-python3.11, python3 ($(python3 --version 2>&1 || echo 'none'))});" >&2
+  echo "       install it (Debian 12's python3 is 3.11; elsewhere e.g. pyenv) or set PYTHON=/path/to/python3.11" >&2
+  exit 1
+fi
+
+# --- the virtual environment -----------------------------------------------------
+venv_ok() { [ -x .venv/bin/python ] && is_py311 .venv/bin/python && .venv/bin/python -m pip --version >/dev/null 2>&1; }
+if venv_ok; then
+  echo "reusing .venv ($(.venv/bin/python --version))"
+else
+  rm -rf .venv
+  if ! "$PY" -m venv .venv >/dev/null 2>&1; then
+    # Debian/Ubuntu ship venv's ensurepip in a separate package.
+    rm -rf .venv
+    echo "python's venv/ensurepip is missing; installing python3-venv with apt"
+    if ! apt_install python3-venv; then
+      echo "error: '$PY -m venv' failed and there is no apt-get here; install the venv module for $PY" >&2
+      exit 1
+    fi
+    "$PY" -m venv .venv
+  fi
+  echo "made .venv with $(.venv/bin/python --version)"
+fi
+
+# --- chromium, for tests/test_browser.py -------------------------------------------
+if ! command -v chromium >/dev/null 2>&1; then
+  if ! apt_install chromium; then
     echo "note: no apt-get here; install chromium yourself for tests/test_browser.py" >&2
   fi
 fi
 
-python3 -m pip install -q -e '.[test]'
-if command -v pyenv >/dev/null 2>&1; then pyenv rehash; fi  # make the 'designer' command visible
-echo "installed: run 'designer serve' to start the designer, 'python3 -m pytest' to run the tests"
+# --- the designer and its test tools -------------------------------------------------
+.venv/bin/python -m pip install -q -e '.[test]'
+echo "installed $(.venv/bin/designer --version) into .venv:"
+echo "  .venv/bin/designer serve        start the designer (http://127.0.0.1:8080/)"
+echo "  .venv/bin/python -m pytest      run the tests"
+echo "  (or '. .venv/bin/activate' first, then 'designer serve', 'python -m pytest')"
