@@ -10,8 +10,9 @@ COPY designer ./designer
 COPY static_meshes ./static_meshes
 COPY examples ./examples
 COPY schemas ./schemas
-# Editable install: the package finds static_meshes/ and examples/ beside it.
-RUN pip install --no-cache-dir -e .
+# A normal install: the wheel carries the meshes, examples and schemas inside the
+# package (designer/_data/, mapped in pyproject.toml). /app/examples stays for --examples.
+RUN pip install --no-cache-dir . && rm -rf build *.egg-info && designer --version
 
 VOLUME /data
 EXPOSE 8080
