@@ -7,7 +7,7 @@
     designer fk FILE [--q VALUES.json]
     designer export-urdf FILE -o OUT.urdf
     designer workspace FILE --samples N [--tool LINK] [-o cloud.ply]
-    designer serve [--host H] [--port P] [--design FILE] [--autosave PATH]
+    designer serve [--host H] [--port P] [--design FILE] [--autosave PATH] [--token T] [--allow-origin O]
 
 FILE is a design file or an AIM JSON file (bare or full). Bad input prints
 what is wrong and where, never a traceback, and exits with status 2.
@@ -182,7 +182,7 @@ def cmd_serve(a) -> int:
     from .app import serve
 
     return serve(host=a.host, port=a.port, design_file=a.design, autosave=a.autosave, catalog_file=a.catalog,
-                 examples_dir=a.examples)
+                 examples_dir=a.examples, token=a.token, allow_origins=a.allow_origin)
 
 
 def _positive_int(text: str) -> int:
@@ -230,8 +230,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--progress", action="store_true", help="always show a progress bar")
     sp = add("serve", cmd_serve, "start the web designer", file=False)
-    sp.add_argument("--host", default="127.0.0.1")
-    sp.add_argument("--port", type=int, default=8080)
+    sp.add_argument("--host", default="127.0.0.1",
+                    help="address to listen on (default 127.0.0.1, this machine only; 0.0.0.0 for every address, "
+                         "which requires an access token)")
+    sp.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 for any free port)")
+    sp.add_argument("--token", help="access token the page must present (default: none on loopback, a random one "
+                                    "printed at start otherwise; also read from $MODULAR_DESIGNER_TOKEN)")
+    sp.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                    help="also accept pages from this origin, e.g. https://designer.example.com behind a reverse "
+                         "proxy (repeatable)")
     sp.add_argument("--design", metavar="FILE", help="open this design instead of the embedded default")
     sp.add_argument("--autosave", metavar="PATH", help="autosave file (default: ~/.local/state/modular-designer/autosave.json)")
     sp.add_argument("--examples", metavar="DIR", help="folder of example designs to offer")

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -26,8 +25,10 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from ._autosave import AutosaveFile
 from .core import (
     Catalog,
+    CatalogError,
     Design,
     DesignerError,
     EditError,
@@ -41,6 +42,8 @@ from .core import (
     metrics,
     model_of,
 )
+from .core._errors import FileFormatError
+from .core._meshes import MeshLibrary, default_mesh_library
 
 DEFAULT_AUTOSAVE = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state")) / "modular-designer" / "autosave.json"
 
@@ -76,8 +79,12 @@ class Session:
         autosave: str | Path | None = None,
         history_limit: int = 500,
         pose_save_interval: float = 0.5,
+        meshes: MeshLibrary | None = None,
     ):
         self.catalog = catalog or (design.catalog if design is not None else builtin_catalog())
+        # Mesh files may only be opened inside these folders (a design file's
+        # own module types name meshes too: they are checked on opening).
+        self.meshes = meshes or default_mesh_library()
         self._design = design if design is not None else Design(catalog=self.catalog)
         self._undo: list[tuple[Design, str]] = []
         self._redo: list[tuple[Design, str]] = []
@@ -87,7 +94,8 @@ class Session:
         self._coalesce_pose = False
         self._last_pose: tuple[tuple[str, ...], float] | None = None
         self.drag_gap = 1.0  # seconds: joint moves further apart are separate undo steps
-        self.autosave_path = Path(autosave) if autosave else None
+        self._autosave = autosave if isinstance(autosave, AutosaveFile) else (AutosaveFile(autosave) if autosave else None)
+        self.autosave_path = self._autosave.path if self._autosave else None
         self._pose_save_interval = pose_save_interval
         self._save_timer: threading.Timer | None = None
         self._derived: dict[str, object] = {}
@@ -248,14 +256,28 @@ class Session:
         """Install a whole new design (open a file or an example); undoable."""
         return self.apply(lambda _d: design, description)
 
+    def check_meshes(self, design: Design, source: str) -> None:
+        """Refuse a design whose own module types (from its file) name meshes
+        that are not readable meshes inside the trusted folders."""
+        own = [t for t in design.catalog.types() if self.catalog.get(t.name) is not t]
+        try:
+            self.meshes.check_types(own)
+        except CatalogError as e:
+            raise FileFormatError(f"{source}: {e}; nothing was opened") from None
+
+    def open_design(self, design: Design, source: str, description: str | None = None) -> Design:
+        """Install a design read from a file, after checking its meshes; undoable."""
+        self.check_meshes(design, source)
+        return self.replace(design, description or f"open {source}")
+
     def load_bytes(self, content: bytes, name: str) -> Design:
         """Open an uploaded design or AIM JSON file; a bad one changes nothing."""
         d = load(content, name, catalog=self.catalog)
-        return self.replace(d, f"open {name}")
+        return self.open_design(d, name)
 
     def load_path(self, path: str | Path) -> Design:
         d = load(Path(path), catalog=self.catalog)
-        return self.replace(d, f"open {Path(path).name}")
+        return self.open_design(d, Path(path).name)
 
     def undo(self) -> Design:
         return self._step(self._undo, self._redo, "undo")
@@ -309,22 +331,10 @@ class Session:
 
     def save_now(self) -> None:
         """Write the design to the autosave file atomically (temp file + rename)."""
-        if self.autosave_path is None:
+        if self._autosave is None:
             return
         with self._lock:
-            text = self.design_json()
-            path = self.autosave_path
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=".autosave-", suffix=".json", dir=path.parent)
-            try:
-                with os.fdopen(fd, "w") as f:
-                    f.write(text)
-                    f.flush()
-                    os.fsync(f.fileno())
-                os.replace(tmp, path)
-            except BaseException:
-                Path(tmp).unlink(missing_ok=True)
-                raise
+            self._autosave.write(self.design_json())
 
     def flush(self) -> None:
         """Write any pending (throttled) autosave now."""
@@ -335,22 +345,34 @@ class Session:
             self.save_now()
 
     @classmethod
-    def restore_or(cls, fallback: Callable[[], Design], *, autosave: str | Path | None, catalog: Catalog | None = None,
-                   log=print, **kw) -> "Session":
+    def restore_or(cls, fallback: Callable[[], Design], *, autosave: str | Path | AutosaveFile | None,
+                   catalog: Catalog | None = None, log=print, **kw) -> "Session":
         """A session on the autosaved design if there is a readable one, else on ``fallback()``.
 
-        An autosave file that cannot be read is kept aside (renamed with a
-        ``.unreadable-<time>`` suffix), never overwritten silently.
+        An autosave the designer wrote that cannot be read now (say its
+        module types came from a catalog file not given this time) is
+        copied into the autosave history first, never lost. A file at the
+        autosave path that the designer did not write is refused
+        (DesignerError), not touched.
         """
+        file = autosave if isinstance(autosave, AutosaveFile) or autosave is None else AutosaveFile(autosave)
         design = None
-        if autosave is not None and Path(autosave).exists():
+        if file is not None:
+            file.check_usable()
+            if file.path.exists():
+                try:
+                    design = load(file.path, catalog=catalog)
+                    log(f"restored the autosaved design from {file.path}")
+                except DesignerError as e:
+                    kept = file.keep_in_history()
+                    log(f"the autosave file could not be read ({e}); kept a copy as {kept}")
+        s = cls(design if design is not None else fallback(), catalog=catalog, autosave=file, **kw)
+        if design is not None:
             try:
-                design = load(Path(autosave), catalog=catalog)
-                log(f"restored the autosaved design from {autosave}")
+                s.check_meshes(design, str(file.path))
             except DesignerError as e:
-                aside = Path(f"{autosave}.unreadable-{time.strftime('%Y%m%d-%H%M%S')}")
-                os.replace(autosave, aside)
-                log(f"the autosave file could not be read ({e}); kept it as {aside}")
-        s = cls(design if design is not None else fallback(), catalog=catalog, autosave=autosave, **kw)
+                kept = file.keep_in_history()
+                log(f"the autosaved design cannot be shown ({e}); kept a copy as {kept}")
+                s = cls(fallback(), catalog=catalog, autosave=file, **kw)
         s.save_now()
         return s

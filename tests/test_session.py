@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from designer.core import Design, EditError
+from designer.core import Design, DesignerError, EditError
 from designer.examples import default_design, fig4_chain
 from designer.session import Session
 
@@ -49,14 +49,24 @@ def test_autosave_and_restore(tmp_path):
     assert r.design == s.design
 
 
-def test_unreadable_autosave_is_kept_aside(tmp_path):
+def test_an_autosave_that_cannot_be_read_now_is_kept_in_the_history(tmp_path):
     path = tmp_path / "a.json"
-    path.write_text("{broken")
+    doc = json.loads(Session(fig4_chain(1)).design_json())
+    doc["modules"][1]["type"] = "gone_type"  # say its catalog file was not given this time
+    path.write_text(json.dumps(doc))
     msgs = []
     s = Session.restore_or(default_design, autosave=path, log=msgs.append)
     assert s.design == default_design()
-    aside = list(tmp_path.glob("a.json.unreadable-*"))
-    assert len(aside) == 1 and aside[0].read_text() == "{broken" and "kept it as" in msgs[0]
+    kept = list((tmp_path / "a.json.history").glob("a-*.json"))
+    assert len(kept) == 1 and json.loads(kept[0].read_text()) == doc and "kept a copy as" in msgs[0]
+
+
+def test_a_file_the_designer_did_not_write_is_never_touched(tmp_path):
+    path = tmp_path / "a.json"
+    path.write_text("{broken")
+    with pytest.raises(DesignerError, match="not a Modular Designer design"):
+        Session.restore_or(default_design, autosave=path, log=lambda *_: None)
+    assert path.read_text() == "{broken" and sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
 
 
 def test_failing_autosave_keeps_the_edit_and_warns(tmp_path):

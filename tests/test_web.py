@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from designer.core import Design, LinkRef, load, model_of
-from designer.testing import DesignerHarness, ViserTestClient
+from designer.testing import DesignerHarness, PageRefused, ViserTestClient
 
 from .test_aim import aim_graph, paper_graph, same_up_to_renumbering
 
@@ -62,8 +62,8 @@ def test_build_fig3b_port_by_port_in_the_page():
         # A closing connection with the wrong twist is refused, with why, and nothing changes.
         page.click_port("m2", 5); page.click_port("m4", 2)
         before = h.session.design
-        page.connect_selected(twist=0)
-        assert page.errors() and "twist 2 would close it" in page.errors()[-1]
+        why = page.connect_selected(twist=0, expect_refusal=True)
+        assert "twist 2 would close it" in why
         assert h.session.design == before
         page.connect_selected(twist=2)
         assert page_aim_is_paper(page)
@@ -74,15 +74,16 @@ def test_build_fig3b_port_by_port_in_the_page():
 def test_refusals_show_in_page_and_change_nothing(harness):
     page = harness.page()
     before = harness.session.design
-    page.press("Attach")  # nothing selected
-    assert "select a free port first" in page.errors()[-1]
-    page.press("Connect selected ports")
-    assert "select two free ports" in page.errors()[-1]
-    page.upload("broken.json", b"{not json")
-    assert "broken.json: not valid JSON" in page.errors()[-1]
-    page.upload("bad.json", json.dumps({"format": "modular-designer/design", "version": 1,
-                                        "modules": [{"id": "a", "type": "nope"}]}).encode())
-    assert "unknown module type 'nope'" in page.errors()[-1]
+    assert "select a free port first" in page.press("Attach", expect_refusal=True)  # nothing selected
+    assert "select two free ports" in page.press("Connect selected ports", expect_refusal=True)
+    assert "broken.json: not valid JSON" in page.upload("broken.json", b"{not json", expect_refusal=True)
+    why = page.upload("bad.json", json.dumps({"format": "modular-designer/design", "version": 1,
+                                              "modules": [{"id": "a", "type": "nope"}]}).encode(), expect_refusal=True)
+    assert "unknown module type 'nope'" in why
+    with pytest.raises(PageRefused, match="select a free port first"):  # unexpected refusals raise
+        page.press("Attach")
+    with pytest.raises(AssertionError, match="expected the page to refuse"):
+        page.press("Reset pose", expect_refusal=True)
     assert harness.session.design == before
     assert page_aim_is_paper(page)
 
@@ -225,7 +226,7 @@ def test_autosave_survives_a_killed_server(tmp_path):
     try:
         assert any(str(autosave) in l for l in lines) or str(autosave) in p.stdout.readline()
         with ViserTestClient.connect(port) as c:
-            c.wait_for(lambda: c.gui_by_label("Example"))
+            c.wait_for(lambda: c.gui_by_label("Open example"))
             c.set_gui_value("Example", "fig4_six_chain")
             c.click_button("Open example")
             c.wait_for(lambda: json.loads(autosave.read_text())["modules"].__len__() == 6, timeout=10)

@@ -1,23 +1,40 @@
 """The web designer: a viser server bound to a ``Session``.
 
 ``DesignerApp`` owns the server, the shared scene and one ``ClientPanel``
-per connected browser; it subscribes to the session and pushes every change
-to the page inside ``server.atomic()`` so a browser sees an edit at once.
+per connected browser. Browser events are recorded in arrival order and
+applied by one worker (``designer.app._events``); the app subscribes to the
+session and pushes every change to the pages inside ``server.atomic()``.
+Each view is updated on its own: one failing (a scene node, a panel) is
+reported and never leaves the others showing an older design.
 """
 
 from __future__ import annotations
 
-import signal
-import threading
+import warnings
+from collections import Counter, defaultdict
 from pathlib import Path
+from typing import Sequence
 
+import numpy as np
 import viser
 
-from ..core import Design, load, load_catalog_file, model_of
-from ..examples import EXAMPLES_DIR, default_design
-from ..session import DEFAULT_AUTOSAVE, Change, Session
+from .._resources import EXAMPLES_DIR
+from ..core import Design, DesignerError, FileFormatError, model_of
+from ..core._meshes import MeshLibrary
+from ..examples import default_design
+from ..session import Change, Session
+from ._events import EventWorker, PageEvent, merge_slider_runs
+from ._guard import AccessPolicy, guarded_server
 from ._panel import ClientPanel
-from ._scene import MESH_DIR, SceneView
+from ._scene import SceneView
+
+
+# A browser may close while its panel is being built or refreshed; viser says
+# so for every message it then drops. That is normal for a server.
+warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)
+
+ECHO_AFTER_S = 0.2
+"""A page that has not moved a slider for this long is sent the design's value of it."""
 
 
 class DesignerApp:
@@ -28,17 +45,28 @@ class DesignerApp:
         host: str = "127.0.0.1",
         port: int = 8080,
         examples_dir: Path | None = EXAMPLES_DIR,
-        mesh_dir: Path = MESH_DIR,
+        meshes: MeshLibrary | None = None,
+        access: AccessPolicy | None = None,
         label: str = "Modular Designer",
     ):
         self.session = session or Session(default_design())
         self.examples_dir = Path(examples_dir) if examples_dir else None
-        self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+        self.meshes = meshes or self.session.meshes
+        self.access = access or AccessPolicy()
+        with guarded_server(self.access):
+            self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+        self.access.port = self.server.get_port
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        # A hidden counter shared by every page, bumped after each handled
+        # event: it travels on the shared stream after the scene changes the
+        # event caused, so a harness that sees it knows those have arrived
+        # (each page's own counter says which value to wait for).
+        self._epoch = 0
+        self._epoch_md = self.server.gui.add_markdown("epoch 0", visible=False)
         self._panels: dict[int, ClientPanel] = {}
-        self._lock = threading.RLock()
-        self.scene = SceneView(self.server, mesh_dir=mesh_dir, on_port_click=self._port_clicked,
-                               on_module_click=self._module_clicked)
+        self.events = EventWorker(self._handle_events)
+        self.scene = SceneView(self.server, meshes=self.meshes, on_port_click=self._port_clicked,
+                               on_module_click=self._module_clicked, on_warning=self.session._warn)
         with self.session.lock:
             self.scene.sync(self.session.design, self.session.poses())
             self._unsubscribe = self.session.subscribe(self._on_change)
@@ -65,8 +93,6 @@ class DesignerApp:
 
     def open_example(self, name: str) -> Design:
         if name not in self.example_names():
-            from ..core import FileFormatError
-
             raise FileFormatError(f"no example named {name!r} (examples: {', '.join(self.example_names()) or 'none'})")
         return self.session.load_path(self.examples_dir / f"{name}.json")
 
@@ -77,106 +103,163 @@ class DesignerApp:
     def panel(self, client_id: int) -> ClientPanel | None:
         return self._panels.get(client_id)
 
-    # ------------------------------------------------------- callbacks
-    def _client_connected(self, client: viser.ClientHandle) -> None:
-        with self.session.lock:
-            client.camera.position = (0.32, -0.26, 0.24)
-            client.camera.look_at = (0.12, 0.045, 0.03)
-            self._panels[client.client_id] = ClientPanel(self, client)
+    @property
+    def panel_count(self) -> int:
+        return len(self._panels)
 
-    def _client_disconnected(self, client: viser.ClientHandle) -> None:
-        self._panels.pop(client.client_id, None)
+    # ------------------------------------------------------- callbacks
+    # All async: viser awaits them on its event loop in arrival order; they
+    # only record the event for the worker.
+    async def _client_connected(self, client: viser.ClientHandle) -> None:
+        self.events.submit(PageEvent("connect", client.client_id, acknowledge=False, extra={"client": client}))
+
+    async def _client_disconnected(self, client: viser.ClientHandle) -> None:
+        self.events.submit(PageEvent("disconnect", client.client_id, acknowledge=False))
 
     def _port_clicked(self, event, module: str, port: int) -> None:
-        p = self._panels.get(event.client.client_id) if event.client else None
-        if p is not None:
-            p.on_port_click(module, port)
+        if event.client is not None:
+            self.events.submit(PageEvent("action", event.client.client_id,
+                                         extra={"port_click": (module, port)}))
 
     def _module_clicked(self, event, module: str) -> None:
-        p = self._panels.get(event.client.client_id) if event.client else None
-        if p is not None:
-            p.on_module_click(module)
+        if event.client is not None:
+            self.events.submit(PageEvent("action", event.client.client_id, extra={"module_click": module}))
 
+    # ---------------------------------------------------------- worker
+    def _handle_events(self, batch: Sequence[PageEvent]) -> None:
+        for run in merge_slider_runs(batch):
+            with self.session.lock:
+                if run[0].kind == "slider":
+                    self._apply_sliders(run)
+                else:
+                    self._apply_one(run[0])
+            acks = Counter(ev.client_id for ev in run if ev.acknowledge)
+            if acks:
+                self._epoch += 1
+                self._epoch_md.content = f"epoch {self._epoch}"
+            for cid, n in acks.items():
+                p = self._panels.get(cid)
+                if p is not None:
+                    p.acknowledge(n, epoch=self._epoch)
+
+    def _apply_one(self, ev: PageEvent) -> None:
+        if ev.kind == "connect":
+            client = ev.extra["client"]
+            if ev.client_id not in self.server.get_clients():
+                return  # closed before its panel could be built: build nothing
+            client.camera.position = (0.32, -0.26, 0.24)
+            client.camera.look_at = (0.12, 0.045, 0.03)
+            self._panels[ev.client_id] = ClientPanel(self, client)
+            return
+        if ev.kind == "disconnect":
+            self._panels.pop(ev.client_id, None)
+            return
+        panel = self._panels.get(ev.client_id)
+        if panel is None:  # the browser has gone (or its panel is not built yet)
+            return
+        if "port_click" in ev.extra:
+            panel.on_port_click(*ev.extra["port_click"])
+        elif "module_click" in ev.extra:
+            panel.on_module_click(ev.extra["module_click"])
+        elif ev.run is not None:
+            panel._run(ev.run)
+
+    def _apply_sliders(self, run: list[PageEvent]) -> None:
+        """Apply a run of slider moves as one edit: the newest value of each
+        slider wins (they arrived in this order). Then every slider a browser
+        moved is brought to the design's value, so no page keeps showing a
+        value the design does not have."""
+        s = self.session
+        design = s.design
+        latest: dict[str, tuple[float, int]] = {}  # axis -> (radians, client)
+        by_client: dict[int, dict[str, float]] = defaultdict(dict)
+        for ev in run:
+            panel = self._panels.get(ev.client_id)
+            if panel is None:
+                continue
+            name = panel.slider_axis(ev.key, design)
+            if name is None:
+                continue
+            latest.pop(name, None)
+            latest[name] = (float(np.radians(ev.value)), ev.client_id)
+            by_client[ev.client_id][name] = latest[name][0]
+        if latest:
+            values = {n: v for n, (v, _c) in latest.items()}
+            origin = next(iter({c for _v, c in latest.values()})) if len({c for _v, c in latest.values()}) == 1 else None
+            try:
+                s.set_joint_values(values, origin=origin)
+            except DesignerError:
+                # Merged moves refused: apply each browser's own, so the right page hears why.
+                for cid in by_client:
+                    mine = {n: v for n, (v, c) in latest.items() if c == cid}
+                    if mine:
+                        panel = self._panels.get(cid)
+                        if panel is not None:
+                            panel._run(lambda mine=mine, cid=cid: s.set_joint_values(mine, origin=cid))
+        keys: dict[int, set] = defaultdict(set)
+        for ev in run:
+            keys[ev.client_id].add(ev.key)
+        for cid, ks in keys.items():
+            panel = self._panels.get(cid)
+            if panel is not None:
+                panel.show_slider_values(ks)
+                for key in ks:  # once this page stops moving the slider: end it on the design's value
+                    self.events.schedule(("echo", cid, key), ECHO_AFTER_S, lambda cid=cid, key=key: self._echo(cid, key))
+
+    def _echo(self, cid: int, key) -> None:
+        with self.session.lock:
+            panel = self._panels.get(cid)
+            if panel is not None:
+                panel.echo_slider(key)
+
+    # ---------------------------------------------------------- session
     def _on_change(self, change: Change) -> None:
-        # Called with the session lock held, in the thread that made the edit.
+        """Show a change in every view (called with the session lock held, in
+        the thread that made the edit). Each view is isolated: one failing is
+        reported and the others still show the new design."""
         structure = change.kind != "pose"
+        problems: list[str] = []
         with self.server.atomic():
-            if structure:
-                self.scene.sync(change.design, self.session.poses())
-            else:
-                self.scene.set_poses(change.design, self.session.poses())
+            try:
+                if structure:
+                    self.scene.sync(change.design, self.session.poses())
+                else:
+                    self.scene.set_poses(change.design, self.session.poses())
+            except Exception as e:  # noqa: BLE001 - a view's bug must not stale the others
+                problems.append(f"the 3-D view failed to show the change ({type(e).__name__}: {e})")
             moved = change.moved_axes()
+            only = None if moved is None else set(moved)
             for panel in list(self._panels.values()):
-                # Write only the sliders whose values changed (a slider a browser is
-                # dragging must not be reset to an older value by someone else's
-                # edit), and not the one the acting browser already shows.
-                only = None if moved is None else set(moved)
-                if only is not None and change.origin == panel.client.client_id:
-                    only -= set(change.axes)
-                panel.refresh(structure=structure, only_axes=only)
+                try:
+                    panel.refresh(structure=structure, only_axes=only)
+                except Exception as e:  # noqa: BLE001
+                    problems.append(f"a page failed to show the change ({type(e).__name__}: {e})")
+        for p in problems:
+            self.session._warn(p)
 
     def _on_warning(self, message: str) -> None:
         for panel in list(self._panels.values()):
-            panel.message(message, error=True)
+            try:
+                panel.message(message, warning=True)
+            except Exception:  # noqa: BLE001 - a gone browser
+                pass
+
+    def wait_idle(self, timeout: float = 10.0) -> bool:
+        """Block until every browser event received so far has been applied."""
+        return self.events.wait_idle(timeout)
+
+    def mark_streams(self) -> tuple[int, dict[int, int]]:
+        """Send a marker down the shared stream and each page's own stream, after
+        everything sent so far: (shared counter, {client id: page counter}).
+        A page that has received both markers has received all of it."""
+        with self.session.lock:
+            self._epoch += 1
+            self._epoch_md.content = f"epoch {self._epoch}"
+            return self._epoch, {cid: p.mark() for cid, p in list(self._panels.items())}
 
     def stop(self) -> None:
         self._unsubscribe()
         self._unwarn()
+        self.events.stop()
         self.session.flush()
         self.server.stop()
-
-
-def _lock_autosave(path: Path):
-    """One designer per autosave file: two writing the same file would each
-    overwrite the other's work."""
-    import fcntl
-
-    from ..core import DesignerError
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    f = open(path.with_name(path.name + ".lock"), "w")
-    try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        f.close()
-        raise DesignerError(f"another designer is already using the autosave file {path}; "
-                            "stop it or pass --autosave PATH") from None
-    return f
-
-
-def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None = None,
-          autosave: str | None = None, catalog_file: str | None = None, examples_dir: str | None = None) -> int:
-    """``designer serve``: start the designer and run until interrupted."""
-    catalog = load_catalog_file(catalog_file) if catalog_file else None
-    autosave_path = Path(autosave) if autosave else DEFAULT_AUTOSAVE
-    lock = _lock_autosave(autosave_path)  # held until the process ends
-    if design_file:
-        design = load(Path(design_file), catalog=catalog)
-        if autosave_path.exists():
-            # Opening a file never destroys earlier work: keep the old autosave beside it.
-            kept = autosave_path.with_suffix(".previous.json")
-            autosave_path.replace(kept)
-            print(f"the previous autosave is kept as {kept}")
-        session = Session(design, catalog=catalog, autosave=autosave_path)
-        session.save_now()
-    else:
-        session = Session.restore_or(default_design, autosave=autosave_path, catalog=catalog)
-    app = DesignerApp(session, host=host, port=port, examples_dir=Path(examples_dir) if examples_dir else EXAMPLES_DIR)
-    real = app.port
-    if real != port:
-        print(f"port {port} is busy; using {real}")
-    shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
-    print(f"Modular Designer is running at http://{shown}:{real}/")
-    print(f"autosave: {autosave_path}")
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    try:
-        while not stop.wait(0.5):
-            pass
-    except KeyboardInterrupt:
-        pass
-    finally:
-        app.stop()
-        print("stopped; the design is saved in", autosave_path)
-        lock.close()
-    return 0

@@ -4,6 +4,10 @@ Every connected browser gets its own panel (``client.gui``) so each has its
 own selection; all panels show the same design and are refreshed on every
 change. The panel only translates: clicks become ``Session`` edits, a
 refused edit becomes a message in the page, and the design stays as it was.
+
+Callbacks only record what the browser did (``DesignerApp.events``); the
+app's event worker runs the panel's methods, one event at a time, in the
+order the server received them, with the session lock held.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import numpy as np
 import viser
 
 from ..core import Design, DesignerError, EditError, PortRef
+from ._events import PageEvent
 from ._graph_svg import graph_svg
 
 if TYPE_CHECKING:
@@ -56,6 +61,8 @@ class ClientPanel:
         self._sel_nodes: list = []
         self._modal = None
         self._acks = 0
+        self._mark = 0
+        self._epoch = app._epoch
         self._build()
 
     # ------------------------------------------------------------ layout
@@ -65,13 +72,12 @@ class ClientPanel:
         cat = app.session.catalog
         # A hidden counter of handled events: test harnesses wait on it to know
         # that the server has finished with what they sent (designer.testing).
-        self.ack = gui.add_markdown("ack 0", visible=False)
+        # It reads "building" until the whole panel has been sent.
+        self.ack = gui.add_markdown("building", visible=False)
         self.status = gui.add_markdown(self._status_text(None))
         with gui.add_folder("Edit", expand_by_default=True):
             self.undo_btn = gui.add_button("Undo", icon=viser.Icon.ARROW_BACK_UP)
             self.redo_btn = gui.add_button("Redo", icon=viser.Icon.ARROW_FORWARD_UP)
-        self.undo_btn.on_click(self._h(lambda e: self._run(lambda: app.session.undo())))
-        self.redo_btn.on_click(self._h(lambda e: self._run(lambda: app.session.redo())))
         tabs = gui.add_tab_group()
         with tabs.add_tab("Build", icon=viser.Icon.PUZZLE):
             self.selection_md = gui.add_markdown("")
@@ -105,58 +111,87 @@ class ClientPanel:
             self.example_btn = gui.add_button("Open example")
             self.files_md = gui.add_markdown(app.autosave_note())
 
-        self.type_dd.on_update(self._h(self._on_type_change))
+        on = self._on
+        on(self.undo_btn, lambda: self._run(lambda: app.session.undo()))
+        on(self.redo_btn, lambda: self._run(lambda: app.session.redo()))
+        on(self.type_dd, self._on_type_change, "on_update")
         for dd in (self.port_dd, self.twist_dd, self.example_dd):
-            dd.on_update(self._h(lambda e: None))
-        self.attach_btn.on_click(self._h(lambda e: self._attach()))
-        self.connect_btn.on_click(self._h(lambda e: self._connect()))
-        self.place_btn.on_click(self._h(lambda e: self._place()))
-        self.new_btn.on_click(self._h(lambda e: self._run(lambda: app.session.replace(Design(catalog=app.session.catalog),
-                                                                                       "new design"),
-                                                          "new empty design (undo brings the old one back)")))
-        self.remove_btn.on_click(self._h(lambda e: self._ask_remove()))
-        self.clear_btn.on_click(self._h(lambda e: self.select(None)))
-        self.reset_btn.on_click(self._h(lambda e: self._run(app.session.reset_pose)))
-        self.random_btn.on_click(self._h(lambda e: self._run(app.session.random_pose)))
-        self.dl_aim.on_click(self._h(lambda e: self._download("design.aim.json", app.session.aim_json)))
-        self.dl_design.on_click(self._h(lambda e: self._download("design.json", app.session.design_json)))
-        self.dl_urdf.on_click(self._h(lambda e: self._download("design.urdf", app.session.urdf)))
-        self.upload.on_upload(self._h(self._on_upload))
-        self.example_btn.on_click(self._h(lambda e: self._open_example()))
+            on(dd, lambda: None, "on_update")  # acknowledged, so a harness knows the choice arrived
+        on(self.attach_btn, self._attach)
+        on(self.connect_btn, self._connect)
+        on(self.place_btn, self._place)
+        on(self.new_btn, lambda: self._run(lambda: app.session.replace(Design(catalog=app.session.catalog), "new design"),
+                                           "new empty design (undo brings the old one back)"))
+        on(self.remove_btn, self._ask_remove)
+        on(self.clear_btn, lambda: self.select(None))
+        on(self.reset_btn, lambda: self._run(app.session.reset_pose))
+        on(self.random_btn, lambda: self._run(app.session.random_pose))
+        on(self.dl_aim, lambda: self._download("design.aim.json", app.session.aim_json))
+        on(self.dl_design, lambda: self._download("design.json", app.session.design_json))
+        on(self.dl_urdf, lambda: self._download("design.urdf", app.session.urdf))
+        upload, cid = self.upload, self.client.client_id
+
+        async def record_upload(event) -> None:
+            if event.client is not None:
+                f = upload.value  # this upload's file, read as it arrives
+                app.events.submit(PageEvent("action", cid, run=lambda: self._on_upload(f)))
+
+        upload.on_upload(record_upload)
+        on(self.example_btn, self._open_example)
         self.refresh(structure=True)
+        self.acknowledge(0)  # the panel is complete (messages to a page arrive in order)
 
     def _port_options(self, type_name: str) -> tuple[str, ...]:
         return tuple(str(p) for p in self.app.session.catalog[type_name].port_numbers)
 
-    def _on_type_change(self, event) -> None:
+    def _on_type_change(self) -> None:
         opts = self._port_options(self.type_dd.value)
         self.port_dd.options = opts
         if self.port_dd.value not in opts:
             self.port_dd.value = opts[0]
 
     # ----------------------------------------------------------- actions
-    def _h(self, fn):
-        """Wrap a callback so that every handled browser event is acknowledged."""
+    def _on(self, handle, fn, method: str = "on_click") -> None:
+        """Register ``fn()`` to run on the event worker when the browser uses ``handle``.
 
-        def handler(event):
-            try:
-                fn(event)
-            finally:
-                if getattr(event, "client", None) is not None:
-                    self.acknowledge()
+        The callback is ``async`` so viser runs it on its event loop in the
+        order messages arrive; it only records the event."""
+        app, cid = self.app, self.client.client_id
 
-        return handler
+        async def record(event) -> None:
+            if getattr(event, "client", None) is None:  # our own write from Python
+                return
+            app.events.submit(PageEvent("action", cid, run=fn))
 
-    def acknowledge(self) -> None:
+        getattr(handle, method)(record)
+
+    def acknowledge(self, n: int = 1, epoch: int | None = None) -> None:
+        """Count ``n`` handled browser events in the page's hidden counter
+        (with the shared counter's value that follows their scene changes)."""
         with self._lock:
-            self._acks += 1
-            self.ack.content = f"ack {self._acks}"
+            self._acks += n
+            if epoch is not None:
+                self._epoch = epoch
+            self._write_counter()
 
-    def message(self, text: str, *, error: bool = False) -> None:
-        """Show a message in this browser: a notification and the status line."""
-        self.status.content = self._status_text(text, error)
-        self.client.add_notification("Refused" if error else "Done", text, color="red" if error else "green",
-                                     auto_close_seconds=None if error else 4.0, with_close_button=True)
+    def _write_counter(self) -> None:
+        self.ack.content = f"ack {self._acks} epoch {self._epoch} mark {self._mark} client {self.client.client_id}"
+
+    def mark(self) -> int:
+        """Bump the page's marker (see DesignerApp.mark_streams); returns it."""
+        with self._lock:
+            self._mark += 1
+            self._write_counter()
+            return self._mark
+
+    def message(self, text: str, *, error: bool = False, warning: bool = False) -> None:
+        """Show a message in this browser: a notification and the status line.
+        ``error``: an edit was refused; ``warning``: something went wrong
+        around an edit that was made (a view, the autosave)."""
+        self.status.content = self._status_text(text, error or warning)
+        title, color = ("Refused", "red") if error else ("Warning", "yellow") if warning else ("Done", "green")
+        self.client.add_notification(title, text, color=color, auto_close_seconds=4.0 if title == "Done" else None,
+                                     with_close_button=True)
 
     def _status_text(self, text: str | None, error: bool = False) -> str:
         head = "**Modular Designer**"
@@ -237,7 +272,7 @@ class ClientPanel:
             cancel = gui.add_button("Cancel")
         self._modal = modal
 
-        def confirm(_):
+        def confirm():
             modal.close()
             self._modal = None
             session = self.app.session
@@ -255,12 +290,12 @@ class ClientPanel:
                 self._show_selection()
                 self.message(f"removed {', '.join(plan)}")
 
-        def dismiss(_):
+        def dismiss():
             modal.close()
             self._modal = None
 
-        ok.on_click(self._h(confirm))
-        cancel.on_click(self._h(dismiss))
+        self._on(ok, confirm)
+        self._on(cancel, dismiss)
 
     def _download(self, name: str, producer) -> None:
         try:
@@ -270,8 +305,7 @@ class ClientPanel:
             return
         self.client.send_file_download(name, content.encode())
 
-    def _on_upload(self, event) -> None:
-        f = self.upload.value
+    def _on_upload(self, f) -> None:
         if self._run(lambda: self.app.session.load_bytes(f.content, f.name)):
             self.select(None)
             self.message(f"opened {f.name}")
@@ -282,22 +316,14 @@ class ClientPanel:
             self.select(None)
             self.message(f"opened example {name}")
 
-    def _on_slider(self, key: tuple[str, int], event) -> None:
-        if event.client is None:  # our own write from refresh()
-            return
-        session = self.app.session
-        # Events run on a thread pool and may be handled out of order: read the
-        # slider's latest value only once we hold the session lock.
-        with session.lock:
-            design = session.design
-            if not design.has_module(key[0]) or key not in self._sliders:
-                return
-            s = design.layout.axis_slices[key[0]]
-            name = design.layout.axis_names[s.start + key[1]]
-            value = float(np.radians(self._sliders[key].value))
-            ok = self._run(lambda: session.set_joint_values({name: value}, origin=self.client.client_id))
-            if not ok:
-                self.refresh(structure=False)  # put the slider back
+    def slider_axis(self, key: tuple[str, int], design: Design) -> str | None:
+        """The design's axis name for slider ``key`` (module id, axis index), if it still exists."""
+        if not design.has_module(key[0]) or key not in self._sliders:
+            return None
+        s = design.layout.axis_slices[key[0]]
+        if key[1] >= s.stop - s.start:
+            return None
+        return design.layout.axis_names[s.start + key[1]]
 
     # --------------------------------------------------------- selection
     def on_port_click(self, module: str, port: int) -> None:
@@ -306,13 +332,11 @@ class ClientPanel:
             ports = [p for p in self.sel.ports if p != ref] + [ref]
             self.sel = Selection(ports=ports[-2:], module=None)
             self._show_selection()
-            self.acknowledge()
 
     def on_module_click(self, module: str) -> None:
         with self._lock:
             self.sel = Selection(module=module)
             self._show_selection()
-            self.acknowledge()
 
     def select(self, sel: Selection | None) -> None:
         with self._lock:
@@ -403,7 +427,7 @@ class ClientPanel:
                 if h is None:
                     with self._folders[m.id]:
                         h = gui.add_slider(label, min=lo, max=hi, step=0.5, initial_value=float(np.degrees(q[s.start + k])))
-                    h.on_update(self._h(lambda e, key=key: self._on_slider(key, e)))
+                    self._bind_slider(h, key)
                     self._sliders[key] = h
                 elif h.label != label:
                     h.label = label
@@ -413,15 +437,61 @@ class ClientPanel:
             self.joints_md.content += (" This design has a closed chain: moving a slider holds that axis and the "
                                        "other loop axes follow so the loop stays closed.")
 
-    def _set_slider_values(self, d, only_axes: set[str] | None = None) -> None:
+    def _bind_slider(self, h, key: tuple[str, int]) -> None:
+        app, cid = self.app, self.client.client_id
+
+        async def record(event) -> None:
+            if event.client is None:  # our own write from Python
+                return
+            # The value this message carried, read now, in arrival order.
+            app.events.submit(PageEvent("slider", cid, key=key, value=float(h.value)))
+
+        h.on_update(record)
+
+    def _set_slider_values(self, d, only_axes: set[str] | None = None, keys=None) -> None:
+        """Make the page's sliders show ``d``'s values (only ``only_axes`` /
+        ``keys`` if given). A slider this browser has just moved, whose move
+        is still queued, is left alone: its own move is applied next."""
         q = np.degrees(d.q_vector())
         lay = d.layout
-        for (mid, k), h in self._sliders.items():
-            if not d.has_module(mid):
+        pending = self.app.events.pending
+        cid = self.client.client_id
+        for key in (self._sliders if keys is None else keys):
+            h = self._sliders.get(key)
+            mid, k = key
+            if h is None or not d.has_module(mid):
                 continue
-            i = lay.axis_slices[mid].start + k
+            s = lay.axis_slices[mid]
+            if k >= s.stop - s.start:
+                continue
+            i = s.start + k
             if only_axes is not None and lay.axis_names[i] not in only_axes:
                 continue
             v = float(q[i])
+            if abs(h.value - v) > 1e-6 and not pending(cid, key):
+                h.value = v
+
+    def echo_slider(self, key: tuple[str, int]) -> None:
+        """Send the design's value of slider ``key`` to this page even if the
+        server believes the page already shows it: a value the server wrote
+        while the page's own move was on its way may have arrived after that
+        move, and the server cannot tell. Run once a page has stopped moving
+        the slider, so every drag ends on the design's value."""
+        with self._lock:
+            h = self._sliders.get(key)
+            d = self.app.session.design
+            name = self.slider_axis(key, d)
+            if h is None or name is None or self.app.events.pending(self.client.client_id, key):
+                return
+            v = float(np.degrees(d.q_vector()[d.layout.axis_names.index(name)]))
             if abs(h.value - v) > 1e-6:
                 h.value = v
+            else:  # viser skips writes of an unchanged value: send the message itself
+                from viser._messages import GuiUpdateMessage
+
+                h._impl.gui_api._websock_interface.queue_message(GuiUpdateMessage(h._impl.uuid, {"value": h.value}))
+
+    def show_slider_values(self, keys) -> None:
+        """Bring the given sliders to the design's values (after a merged move)."""
+        with self._lock:
+            self._set_slider_values(self.app.session.design, keys=list(keys))

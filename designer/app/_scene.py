@@ -9,26 +9,17 @@ pose changes send only the frames whose pose changed.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import trimesh
 import viser
 import viser.transforms as vtf
 
-from .._resources import MESH_DIR
-from ..core import Design, LinkRef, model_of
+from ..core import CatalogError, Design, LinkRef, model_of
+from ..core._meshes import MeshLibrary, default_mesh_library
 
 PORT_RADIUS = 0.007
 FREE_PORT_COLOR = (40, 200, 90)
-
-
-@lru_cache(maxsize=None)
-def load_mesh(path: str) -> tuple[np.ndarray, np.ndarray]:
-    m = trimesh.load(path, force="mesh")
-    return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.uint32)
 
 
 def node_name(module: str, link: str) -> str:
@@ -50,10 +41,12 @@ class _LinkNodes:
 class SceneView:
     """Keeps ``server.scene`` in step with the session's design."""
 
-    def __init__(self, server: viser.ViserServer, *, mesh_dir: Path = MESH_DIR,
-                 on_port_click: Callable | None = None, on_module_click: Callable | None = None):
+    def __init__(self, server: viser.ViserServer, *, meshes: MeshLibrary | None = None,
+                 on_port_click: Callable | None = None, on_module_click: Callable | None = None,
+                 on_warning: Callable[[str], None] | None = None):
         self.server = server
-        self.mesh_dir = Path(mesh_dir)
+        self.meshes = meshes or default_mesh_library()
+        self.on_warning = on_warning
         self.on_port_click = on_port_click
         self.on_module_click = on_module_click
         self._links: dict[tuple[str, int], _LinkNodes] = {}
@@ -84,10 +77,15 @@ class SceneView:
                 name = node_name(l.module, spec.name)
                 frame = scene.add_frame(name, show_axes=False)
                 mesh = None
-                if spec.mesh and (self.mesh_dir / spec.mesh).exists():
-                    v, f = load_mesh(str(self.mesh_dir / spec.mesh))
-                    mesh = scene.add_mesh_simple(f"{name}/mesh", v, f, color=spec.color)
-                    self._bind_module_click(mesh, l.module)
+                if spec.mesh:
+                    try:
+                        data = self.meshes.load(spec.mesh)
+                    except CatalogError as e:  # checked when the design was opened; the file changed since
+                        if self.on_warning is not None:
+                            self.on_warning(f"{l.module} ({t.name}): {e}; the link is drawn without it")
+                    else:
+                        mesh = scene.add_mesh_simple(f"{name}/mesh", data.vertices, data.faces, color=spec.color)
+                        self._bind_module_click(mesh, l.module)
                 nodes = _LinkNodes(frame, mesh)
                 self._links[key] = nodes
                 if l.index == 0:
@@ -98,7 +96,12 @@ class SceneView:
 
     def _bind_module_click(self, handle, module: str) -> None:
         if self.on_module_click is not None:
-            handle.on_click(lambda event, m=module: self.on_module_click(event, m))
+            cb = self.on_module_click
+
+            async def clicked(event, m=module) -> None:  # async: run in arrival order, only records
+                cb(event, m)
+
+            handle.on_click(clicked)
 
     def _sync_extras(self, design: Design, l: LinkRef, spec, nodes: _LinkNodes, *, is_root: bool) -> None:
         scene = self.server.scene
@@ -115,7 +118,12 @@ class SceneView:
                                         position=T[:3, 3] + T[:3, 2] * PORT_RADIUS, subdivisions=1)
                 scene.add_label(f"{base}/{nm}/label", str(p), position=(0.0, 0.0, 0.0), font_screen_scale=0.7)
                 if self.on_port_click is not None:
-                    h.on_click(lambda event, m=l.module, pp=p: self.on_port_click(event, m, pp))
+                    cb = self.on_port_click
+
+                    async def clicked(event, m=l.module, pp=p) -> None:
+                        cb(event, m, pp)
+
+                    h.on_click(clicked)
                 return h
 
             want[nm] = make

@@ -126,8 +126,9 @@ class Design:
         try:
             return self._by_id[module_id]
         except KeyError:
-            ids = ", ".join(m.id for m in self.modules) or "none"
-            raise EditError(f"unknown module {module_id!r} (modules: {ids})") from None
+            ids = [m.id for m in self.modules]
+            shown = ", ".join(ids[:12]) + (f", ... ({len(ids)} in all)" if len(ids) > 12 else "")
+            raise EditError(f"unknown module {module_id!r} (modules: {shown or 'none'})") from None
 
     def type_of(self, module_id: str) -> ModuleType:
         return self.catalog[self.module(module_id).type]
@@ -458,7 +459,8 @@ class Design:
             held.extend(range(s.start, s.stop))
         for name, v in (values or {}).items():
             if name not in index:
-                raise EditError(f"unknown joint axis {name!r} (axes: {', '.join(names) or 'none'})")
+                shown = ", ".join(names[:12]) + (f", ... ({len(names)} in all)" if len(names) > 12 else "")
+                raise EditError(f"unknown joint axis {name!r} (axes: {shown or 'none'})")
             q[index[name]] = float(v)
             held.append(index[name])
         if not np.all(np.isfinite(q)):

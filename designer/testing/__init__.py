@@ -26,6 +26,7 @@ browser page does, for any viser app::
 
 from ._client import (
     ByteMark,
+    ConnectionRefused,
     FileDownload,
     GuiElement,
     Notification,
@@ -38,6 +39,7 @@ from ._harness import (
     DesignerHarness,
     DesignerPage,
     PageAim,
+    PageRefused,
     parse_aim_markdown,
     parse_metrics_markdown,
 )
@@ -46,9 +48,11 @@ __all__ = [
     "DesignerHarness",
     "DesignerPage",
     "PageAim",
+    "PageRefused",
     "parse_aim_markdown",
     "parse_metrics_markdown",
     "ByteMark",
+    "ConnectionRefused",
     "FileDownload",
     "GuiElement",
     "Notification",

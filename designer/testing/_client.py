@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
 import inspect
 import mimetypes
 import re
@@ -65,6 +66,7 @@ from websockets.sync.client import ClientConnection
 from websockets.sync.client import connect as _ws_connect
 
 __all__ = [
+    "ConnectionRefused",
     "ViserTestClient",
     "SceneNode",
     "GuiElement",
@@ -74,6 +76,18 @@ __all__ = [
     "decode_frame",
     "look_at_wxyz",
 ]
+
+class ConnectionRefused(ConnectionError):
+    """The server refused the websocket (an HTTP status instead of the
+    handshake, or a close before the scene arrived), with its reason."""
+
+    def __init__(self, url: str, status: int | None, reason: str):
+        super().__init__(f"{url}: the server refused the connection"
+                         + (f" (HTTP {status})" if status is not None else "") + f": {reason}")
+        self.url = url
+        self.status = status
+        self.reason = reason
+
 
 _UPLOAD_CHUNK_SIZE = 512 * 1024
 """Chunk size the browser uses for file uploads (``UploadButton.tsx``)."""
@@ -497,6 +511,8 @@ class ViserTestClient:
         fov: float = float(np.deg2rad(50.0)),
         keep_messages: bool = True,
         strict: bool = True,
+        origin: str | None = None,
+        headers: dict[str, str] | None = None,
     ) -> None:
         """Prefer :meth:`connect`, which takes the same arguments."""
         self.url = url
@@ -535,14 +551,20 @@ class ViserTestClient:
             fov=fov,
         )
 
-        self._ws: ClientConnection = _ws_connect(
-            url,
-            subprotocols=[f"viser-v{_viser_version()}"],  # type: ignore[list-item]
-            max_size=None,
-            compression=None,
-            proxy=None,
-            open_timeout=timeout,
-        )
+        try:
+            self._ws: ClientConnection = _ws_connect(
+                url,
+                subprotocols=[f"viser-v{_viser_version()}"],  # type: ignore[list-item]
+                max_size=None,
+                compression=None,
+                proxy=None,
+                open_timeout=timeout,
+                origin=origin,  # type: ignore[arg-type]
+                additional_headers=headers,
+            )
+        except websockets.exceptions.InvalidStatus as e:
+            body = (e.response.body or b"").decode("utf-8", "replace").strip()
+            raise ConnectionRefused(url, e.response.status_code, body or e.response.reason_phrase) from None
         self._thread = threading.Thread(
             target=self._receive_loop, name=f"ViserTestClient({url})", daemon=True
         )
@@ -559,10 +581,12 @@ class ViserTestClient:
                 image_size=image_size,
             )
             self.wait_for(
-                lambda: self._replay_done,
+                lambda: self._replay_done or self._closed,
                 timeout=timeout,
                 message="ReplayDoneMessage (end of initial scene replay)",
             )
+            if not self._replay_done:
+                raise ConnectionRefused(url, None, self._close_reason or "closed before the scene arrived")
         except BaseException:
             self.close()
             raise
@@ -582,6 +606,8 @@ class ViserTestClient:
         fov: float = float(np.deg2rad(50.0)),
         keep_messages: bool = True,
         strict: bool = True,
+        origin: str | None = None,
+        headers: dict[str, str] | None = None,
     ) -> ViserTestClient:
         """Connect to a viser server like a freshly opened browser tab.
 
@@ -606,6 +632,14 @@ class ViserTestClient:
             strict: If True, an error while mirroring a message is raised
                 by the next :meth:`wait_for`; if False it is only recorded
                 in :attr:`errors`.
+            origin: The ``Origin`` header to send, as a browser page at that
+                origin would (default: none, like a program).
+            headers: Extra handshake headers (``Authorization``, ``Cookie``...).
+                An access token may also be given in the URL (``?token=...``).
+
+        Raises:
+            ConnectionRefused: The server refused the handshake (with its
+                reason) or closed before the initial scene arrived.
 
         Returns:
             The connected client. Use it as a context manager or call
@@ -621,6 +655,8 @@ class ViserTestClient:
             fov=fov,
             keep_messages=keep_messages,
             strict=strict,
+            origin=origin,
+            headers=headers,
         )
 
     @staticmethod
@@ -1178,10 +1214,12 @@ class ViserTestClient:
                 return matches[0]
             if not matches:
                 available = sorted({e.label for e in self._gui.values() if e.label})
+                close = difflib.get_close_matches(label, available, n=8, cutoff=0.5)
+                hint = (f"closest labels: {close}" if close else f"labels include {available[:8]}")
                 raise KeyError(
                     f"no GUI element labelled {label!r}"
                     f"{f' of type {type!r}' if type else ''}"
-                    f"{f' in folder {folder!r}' if folder else ''}; available labels: {available}"
+                    f"{f' in folder {folder!r}' if folder else ''}; {hint} ({len(available)} labels in all)"
                 )
             raise KeyError(
                 f"{len(matches)} GUI elements are labelled {label!r}: "

@@ -33,6 +33,22 @@ from ..core import Design
 from ._client import ViserTestClient
 
 
+class PageRefused(AssertionError):
+    """The page refused an action (its message is the reason the page shows)."""
+
+    def __init__(self, action: str, message: str):
+        super().__init__(f"the page refused {action}: {message}")
+        self.action = action
+        self.message = message
+
+
+def _some(names, limit: int = 12) -> str:
+    """At most ``limit`` names, and how many there are in all."""
+    names = list(names)
+    shown = ", ".join(map(str, names[:limit]))
+    return shown + (f", ... ({len(names)} in all)" if len(names) > limit else "") if names else "none"
+
+
 @dataclass(frozen=True)
 class PageAim:
     """The AIM as the page's table shows it."""
@@ -77,9 +93,9 @@ class DesignerPage:
         self.harness = harness
         self.client = client
         self.timeout = harness.timeout
-        # Wait until our panel exists (the server builds it on connect).
-        self.client.wait_for(lambda: self.client.gui_by_label("Attach", type="button"), timeout=self.timeout)
-        self.client.wait_for(lambda: self._aim_md(), timeout=self.timeout)
+        # Wait until our whole panel has arrived (the server builds it on
+        # connect and marks the end by starting its event counter).
+        self.client.wait_for(lambda: self._acks() >= 0, timeout=self.timeout, message="the page's panel")
         self.harness.settle(self)
 
     # --------------------------------------------------------- reading
@@ -155,45 +171,90 @@ class DesignerPage:
         return float(self.client.gui_by_label(axis, type="slider").value)
 
     # --------------------------------------------------------- actions
-    def _acks(self) -> int:
+    def _counters(self) -> tuple[int, int, int]:
+        """(events this page's server has handled, shared counter value to
+        wait for, this page's stream marker)."""
         for el in self.client.gui_elements("markdown"):
             c = el.content or ""
             if c.startswith("ack "):
-                return int(c[4:])
+                parts = c.split()
+                return int(parts[1]), int(parts[3]), int(parts[5])
         raise LookupError("the page has no event counter")
 
-    def _do(self, action) -> None:
+    def _acks(self) -> int:
+        return self._counters()[0]
+
+    def client_id(self) -> int | None:
+        """The server's id for this page's connection (its panel says it)."""
+        for el in self.client.gui_elements("markdown"):
+            c = el.content or ""
+            if c.startswith("ack "):
+                return int(c.split()[7])
+        return None
+
+    def _shared_epoch(self) -> int:
+        for el in self.client.gui_elements("markdown"):
+            c = el.content or ""
+            if c.startswith("epoch "):
+                return int(c[6:])
+        raise LookupError("the page has no shared counter")
+
+    def _refusals(self) -> list[str]:
+        return [n.body for n in self.client.all_notifications if n.title == "Refused"]
+
+    def _do(self, action, what: str = "the action", expect_refusal: bool = False) -> str | None:
         """Send an action and wait until the server has handled it (its event
-        counter moves), so that what the page shows afterwards reflects it."""
+        counter moves), so that what the page shows afterwards reflects it.
+
+        If the page refuses it (a "Refused" message), raise PageRefused, or,
+        with ``expect_refusal=True``, return the message (and raise if the
+        page did not refuse)."""
         n = self._acks()
+        seen = len(self._refusals())
         action()
         self.client.wait_for(lambda: self._acks() > n, timeout=self.timeout,
-                             message="the server did not acknowledge the action")
-        # viser sends shared-scene and per-browser messages in two streams;
-        # the rest of what the action caused follows the acknowledgement
-        # within a few frames.
-        self.client.wait_idle(quiet=0.1, timeout=self.timeout)
+                             message=f"the server to acknowledge {what}")
+        # viser sends shared-scene and per-browser messages in two streams:
+        # the shared counter the acknowledgement names follows the shared
+        # changes the action caused.
+        epoch = self._counters()[1]
+        self.client.wait_for(lambda: self._shared_epoch() >= epoch, timeout=self.timeout,
+                             message=f"the shared changes of {what}")
+        new = self._refusals()[seen:]
+        if new and not expect_refusal:
+            raise PageRefused(what, new[-1])
+        if expect_refusal:
+            if not new:
+                raise AssertionError(f"expected the page to refuse {what}, but it did not")
+            return new[-1]
+        return None
 
-    def press(self, label: str) -> None:
-        self._do(lambda: self.client.click_button(label))
+    def press(self, label: str, *, expect_refusal: bool = False) -> str | None:
+        """Press a button. Raises PageRefused if the page refuses what it does;
+        ``expect_refusal=True`` returns the refusal message instead."""
+        return self._do(lambda: self.client.click_button(label), f"pressing {label!r}", expect_refusal)
 
     def choose(self, label: str, value: Any) -> None:
         el = self.client.gui_by_label(label)
         if el.value == str(value):
             return
-        self._do(lambda: self.client.set_gui_value(label, str(value)))
+        self._do(lambda: self.client.set_gui_value(label, str(value)), f"choosing {label!r} = {value!r}")
 
     def click_port(self, module: str, port: int) -> None:
         name = next((n for n in self.client.scene_names(f"/design/{module}") if n.endswith(f"/port{port}")), None)
         if name is None:
-            raise LookupError(f"no free port marker {module}:{port} on the page (free: {self.free_port_markers()})")
-        self._do(lambda: self.client.click_scene_node(name))
+            raise LookupError(f"no free port marker {module}:{port} on the page "
+                              f"(free ports: {_some(f'{m}:{p}' for m, p in self.free_port_markers())})")
+        self._do(lambda: self.client.click_scene_node(name), f"clicking port {module}:{port}")
 
     def click_module(self, module: str) -> None:
-        name = next(n for n in self.client.scene_names(f"/design/{module}") if n.endswith("/mesh"))
-        self._do(lambda: self.client.click_scene_node(name))
+        name = next((n for n in self.client.scene_names(f"/design/{module}") if n.endswith("/mesh")), None)
+        if name is None:
+            mods = sorted({n.split("/")[2] for n in self.link_nodes()})
+            raise LookupError(f"no module {module!r} with a mesh on the page (modules: {_some(mods)})")
+        self._do(lambda: self.client.click_scene_node(name), f"clicking module {module}")
 
-    def attach(self, type_name: str, port: int, twist: int = 0) -> None:
+    def attach(self, type_name: str, port: int, twist: int = 0, *, expect_refusal: bool = False) -> str | None:
         """Attach a new module of ``type_name`` by ``port`` at the selected free port."""
         self.choose("Module type", type_name)
         try:
@@ -204,11 +265,11 @@ class DesignerPage:
             raise LookupError(f"the page offers no port {port} for {type_name} (offered: {', '.join(offered)})") from None
         self.choose("Its port", port)
         self.choose("Twist (quarter turns)", twist)
-        self.press("Attach")
+        return self.press("Attach", expect_refusal=expect_refusal)
 
-    def connect_selected(self, twist: int = 0) -> None:
+    def connect_selected(self, twist: int = 0, *, expect_refusal: bool = False) -> str | None:
         self.choose("Twist (quarter turns)", twist)
-        self.press("Connect selected ports")
+        return self.press("Connect selected ports", expect_refusal=expect_refusal)
 
     def remove_selected(self, confirm: bool = True) -> str:
         """Press remove; returns the confirmation text, then confirms or cancels."""
@@ -223,10 +284,13 @@ class DesignerPage:
         el = self.client.gui_by_label(axis, type="slider")
         if float(el.value) == float(degrees):
             return
-        self._do(lambda: self.client.set_gui_value(el, float(degrees)))
+        self._do(lambda: self.client.set_gui_value(el, float(degrees)), f"moving {axis} to {degrees} deg")
 
-    def upload(self, filename: str, content: bytes) -> None:
-        self._do(lambda: self.client.upload_file("Open file (design or AIM JSON)", filename, content))
+    def upload(self, filename: str, content: bytes, *, expect_refusal: bool = False) -> str | None:
+        """Open a file as the page's upload button does. A refused file raises
+        PageRefused (or, with ``expect_refusal=True``, returns why)."""
+        return self._do(lambda: self.client.upload_file("Open file (design or AIM JSON)", filename, content),
+                        f"opening {filename}", expect_refusal)
 
     def download(self, button: str) -> bytes:
         n = len(self.client.downloads)
@@ -234,25 +298,34 @@ class DesignerPage:
         self.client.wait_for(lambda: len(self.client.downloads) > n, timeout=self.timeout)
         return self.client.downloads[-1].content
 
-    def open_example(self, name: str) -> None:
+    def open_example(self, name: str, *, expect_refusal: bool = False) -> str | None:
+        offered = self.client.gui_by_label("Example").props.get("options", ())
+        if name not in offered:
+            raise LookupError(f"the page offers no example {name!r} (offered: {_some(offered)})")
         self.choose("Example", name)
-        self.press("Open example")
+        return self.press("Open example", expect_refusal=expect_refusal)
+
+
+def _marks_reached(page: "DesignerPage", mark: int, epoch: int):
+    return lambda: page._counters()[2] >= mark and page._shared_epoch() >= epoch
 
 
 class DesignerHarness:
     """Start a designer in-process and connect pages to it."""
 
     def __init__(self, design: Design | None = None, *, autosave: str | Path | None = None, timeout: float = 10.0,
-                 examples_dir: Path | None = None):
+                 examples_dir: Path | None = None, access=None, session=None):
+        """``access`` (an ``designer.app.AccessPolicy``) sets a token or
+        allowed origins; ``session`` runs the designer on a session of yours."""
         from ..app import DesignerApp
         from ..examples import EXAMPLES_DIR, default_design
         from ..session import Session
 
         self._tmp = tempfile.TemporaryDirectory(prefix="designer-harness-")
         self.autosave = Path(autosave) if autosave else Path(self._tmp.name) / "autosave.json"
-        self.session = Session(design if design is not None else default_design(), autosave=self.autosave)
+        self.session = session or Session(design if design is not None else default_design(), autosave=self.autosave)
         self.app = DesignerApp(self.session, host="127.0.0.1", port=0,
-                               examples_dir=examples_dir or EXAMPLES_DIR)
+                               examples_dir=examples_dir or EXAMPLES_DIR, access=access)
         self.timeout = timeout
         self._pages: list[DesignerPage] = []
 
@@ -264,17 +337,35 @@ class DesignerHarness:
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}/"
 
-    def page(self) -> DesignerPage:
-        """A new browser-like connection with its own selection."""
-        c = ViserTestClient.connect(self.port, timeout=self.timeout)
+    def page(self, *, token: str | None = None, origin: str | None = None,
+             headers: dict[str, str] | None = None) -> DesignerPage:
+        """A new browser-like connection with its own selection (``token``:
+        the access token, if the designer needs one; ``origin``: the page
+        origin a browser would send). A refused connection raises
+        ``designer.testing.ConnectionRefused`` with the server's reason."""
+        url = f"ws://127.0.0.1:{self.port}" + (f"/?token={token}" if token else "")
+        c = ViserTestClient.connect(url, timeout=self.timeout, origin=origin, headers=headers)
         p = DesignerPage(self, c)
         self._pages.append(p)
         return p
 
-    def settle(self, page: DesignerPage | None = None, quiet: float = 0.15) -> None:
-        """Wait until the server has handled what was sent and the page is quiet."""
+    def settle(self, page: DesignerPage | None = None, quiet: float | None = None) -> None:
+        """Wait until the server has handled everything the pages sent (and
+        what it scheduled after, such as the end of a drag) and the pages
+        have received everything the server sent since. (``quiet`` is
+        accepted for compatibility and ignored: this waits on markers, not
+        on silence.)"""
+        if not self.app.wait_idle(self.timeout):
+            raise TimeoutError(f"the designer did not finish handling events within {self.timeout:.0f}s")
+        epoch, marks = self.app.mark_streams()
         for p in [page] if page else self._pages:
-            p.client.wait_idle(quiet=quiet, timeout=self.timeout)
+            if p.client.closed:
+                continue
+            cid = p.client_id()
+            if cid is None or cid not in marks:
+                continue
+            p.client.wait_for(_marks_reached(p, marks[cid], epoch), timeout=self.timeout,
+                              message="the page to receive everything sent so far")
 
     def close(self) -> None:
         for p in self._pages:

@@ -1,0 +1,164 @@
+"""Browser events, applied one at a time in the order the server received them.
+
+viser runs synchronous callbacks on a thread pool, where two events can be
+handled out of order or at the same time; under many browsers that meant
+dozens of threads queueing on the session lock, slider values applied out
+of order, and a browser that closed before its panel was built never being
+forgotten. Instead, every callback the designer registers is ``async`` and
+only *records* the event (viser awaits those on its event loop, in arrival
+order, and the value a slider carried is read right then); one worker
+thread applies the recorded events in that order.
+
+While events queue up, consecutive slider moves are merged (the newest
+value of each slider wins), so a burst of moves from many browsers costs
+one edit and one page update, not one each: the page follows the newest
+value instead of replaying every stale one.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+
+@dataclass(eq=False)
+class PageEvent:
+    """One thing a browser did (or a connect/disconnect)."""
+
+    kind: str  # "slider", "action", "connect", "disconnect"
+    client_id: int
+    run: Callable[[], Any] | None = None  # "action": what to do
+    key: Any = None  # "slider": which slider
+    value: float | None = None  # "slider": the value the browser sent
+    acknowledge: bool = True  # count it in the page's event counter
+    extra: dict = field(default_factory=dict)
+
+
+class EventWorker:
+    """A thread that hands queued events, in order, to ``handle(batch)``.
+
+    ``handle`` receives every event queued since the last call (at least
+    one); it decides how to merge them. ``pending(client_id, key)`` tells
+    whether a slider event from that client for that slider is still queued,
+    not yet taken by the handler (a page update must not overwrite a value
+    the user has just sent)."""
+
+    def __init__(self, handle: Callable[[Sequence[PageEvent]], None], *, name: str = "designer-events"):
+        self._handle = handle
+        self._queue: deque[PageEvent] = deque()
+        self._cond = threading.Condition()
+        self._pending: dict[tuple[int, Any], int] = {}
+        self._timers: dict[Any, tuple[float, Callable[[], Any]]] = {}  # key -> (due, fn)
+        self._busy = False
+        self._stopped = False
+        self.handled = 0
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, event: PageEvent) -> None:
+        with self._cond:
+            if self._stopped:
+                return
+            self._queue.append(event)
+            if event.kind == "slider":
+                k = (event.client_id, event.key)
+                self._pending[k] = self._pending.get(k, 0) + 1
+            self._cond.notify()
+
+    def schedule(self, key: Any, delay: float, fn: Callable[[], Any]) -> None:
+        """Run ``fn()`` on the worker ``delay`` seconds from now; scheduling
+        the same ``key`` again postpones it (a debounce)."""
+        with self._cond:
+            self._timers[key] = (time.monotonic() + delay, fn)
+            self._cond.notify()
+
+    def pending(self, client_id: int, key: Any) -> bool:
+        with self._cond:
+            return self._pending.get((client_id, key), 0) > 0
+
+    def idle(self) -> bool:
+        with self._cond:
+            return not self._queue and not self._busy and not self._timers
+
+    def wait_idle(self, timeout: float = 10.0) -> bool:
+        """Block until every event queued so far, and every scheduled task,
+        has been handled."""
+        with self._cond:
+            return self._cond.wait_for(lambda: (not self._queue and not self._busy and not self._timers)
+                                       or self._stopped, timeout)
+
+    def _due(self) -> list[Callable[[], Any]]:
+        now = time.monotonic()
+        due = [k for k, (t, _fn) in self._timers.items() if t <= now]
+        return [self._timers.pop(k)[1] for k in due]
+
+    def _take(self) -> tuple[list[PageEvent], list[Callable[[], Any]]] | None:
+        """Wait for queued events (taken all at once) or due tasks; None once stopped."""
+        with self._cond:
+            while True:
+                if self._stopped:
+                    return None
+                if self._queue:
+                    batch = list(self._queue)
+                    self._queue.clear()
+                    # Taken events are no longer pending: the handler applies them now.
+                    for ev in batch:
+                        if ev.kind == "slider":
+                            k = (ev.client_id, ev.key)
+                            n = self._pending.get(k, 0) - 1
+                            if n > 0:
+                                self._pending[k] = n
+                            else:
+                                self._pending.pop(k, None)
+                    self._busy = True
+                    return batch, []
+                due = self._due()
+                if due:
+                    self._busy = True
+                    return [], due
+                wait = min((t for t, _ in self._timers.values()), default=None)
+                self._cond.wait(None if wait is None else max(0.0, wait - time.monotonic()))
+
+    def _loop(self) -> None:
+        while True:
+            taken = self._take()
+            if taken is None:
+                return
+            batch, due = taken
+            try:
+                if batch:
+                    self._handle(batch)
+                for fn in due:
+                    fn()
+            except Exception:  # the worker must survive any bug in a handler
+                traceback.print_exc()
+            finally:
+                with self._cond:
+                    self.handled += len(batch)
+                    self._busy = False
+                    self._cond.notify_all()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        with self._cond:
+            self._stopped = True
+            self._queue.clear()
+            self._cond.notify_all()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+
+
+def merge_slider_runs(batch: Sequence[PageEvent]) -> list[list[PageEvent]]:
+    """Split a batch into runs: each non-slider event alone, consecutive
+    slider events together (applied as one edit, the newest value of each
+    slider winning)."""
+    runs: list[list[PageEvent]] = []
+    for ev in batch:
+        if ev.kind == "slider" and runs and runs[-1][0].kind == "slider":
+            runs[-1].append(ev)
+        else:
+            runs.append([ev])
+    return runs

@@ -1,0 +1,232 @@
+"""Who may open the designer: Host, Origin and access-token checks at the
+opening HTTP/websocket handshake.
+
+A web page the user happens to visit can open a websocket to
+``ws://127.0.0.1:8080`` (browsers allow cross-origin websockets); a page on
+a rebinding domain can even make its own host name resolve to 127.0.0.1.
+So every request is checked before viser sees it:
+
+- **Host** (DNS rebinding): without a token, the ``Host`` header must name
+  a loopback address (``localhost``, ``127.0.0.1``, ``[::1]``) or the host
+  of an ``--allow-origin``.
+- **Origin** (cross-site websockets): a browser always sends ``Origin`` on
+  a websocket handshake; it must be the page as served (same scheme-less
+  host and port as ``Host``) or one of the ``--allow-origin`` values (a
+  reverse proxy's public address). Programs that send no ``Origin`` (the
+  test harness, scripts) are not web pages and pass this check.
+- **Token** (required whenever the server listens beyond loopback, or
+  when one is given): taken from ``?token=`` in the URL, an
+  ``Authorization: Bearer`` header, or the cookie the server sets when the
+  page is opened with ``?token=`` (the browser then carries it on the
+  websocket handshake, like Jupyter's login).
+
+Refusals are plain HTTP 403 responses that say why, so nothing of the
+design reaches a refused client.
+
+viser 1.1.1 offers no hook into its handshake, so the check wraps the
+``process_request`` function viser hands to ``websockets``' ``serve``: a
+proxy for the ``websockets`` name inside ``viser.infra._infra`` (and only
+there) substitutes a ``serve`` that puts :meth:`AccessPolicy.check` in front
+of viser's own handler. The proxy is installed once and only applies to
+servers created inside :func:`guarded_server`; the pinned viser version and
+``tests/test_security.py`` keep it honest.
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import secrets
+import threading
+import urllib.parse
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterator
+
+import websockets.asyncio.server
+from websockets.datastructures import Headers
+from websockets.http11 import Request, Response
+
+LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
+TOKEN_PARAM = "token"
+
+
+def new_token() -> str:
+    """A fresh random access token (URL-safe, 32 characters)."""
+    return secrets.token_urlsafe(24)
+
+
+def is_loopback_host(host: str) -> bool:
+    """True for names and addresses that only this machine can reach."""
+    h = host.strip("[]").lower()
+    if h in LOOPBACK_NAMES or h.endswith(".localhost"):
+        return True
+    try:
+        return ipaddress.ip_address(h).is_loopback
+    except ValueError:
+        return False
+
+
+def normalize_origin(origin: str) -> str:
+    """``scheme://host[:port]`` in lower case, the default port dropped.
+
+    Raises ValueError for anything that is not an http(s) origin."""
+    u = urllib.parse.urlsplit(origin.strip())
+    if u.scheme not in ("http", "https") or not u.hostname or u.path not in ("", "/") or u.query or u.fragment:
+        raise ValueError(f"{origin!r} is not an origin (expected scheme://host[:port], e.g. https://designer.example.com)")
+    try:
+        port = u.port
+    except ValueError:
+        raise ValueError(f"{origin!r} has an invalid port") from None
+    default = {"http": 80, "https": 443}[u.scheme]
+    host = f"[{u.hostname}]" if ":" in u.hostname else u.hostname
+    return f"{u.scheme}://{host}" + (f":{port}" if port not in (None, default) else "")
+
+
+def _split_host_header(value: str) -> tuple[str, int | None]:
+    u = urllib.parse.urlsplit("//" + value.strip())
+    try:
+        return (u.hostname or "").lower(), u.port
+    except ValueError:
+        return (u.hostname or "").lower(), -1
+
+
+@dataclass
+class AccessPolicy:
+    """What a request needs to be let through (see the module docstring).
+
+    ``token`` None means no token is needed, which is only allowed while the
+    server listens on loopback (``serve`` enforces that)."""
+
+    token: str | None = None
+    allowed_origins: frozenset[str] = frozenset()
+    port: Callable[[], int] = field(default=lambda: 0, repr=False)
+    refusals: int = 0  # how many requests were refused (for tests and logs)
+
+    @property
+    def cookie_name(self) -> str:
+        # Cookies do not separate ports: name them by port so two designers
+        # on one machine keep their own tokens.
+        return f"modular-designer-token-{self.port()}"
+
+    # ----------------------------------------------------------------
+    def _token_of(self, request: Request) -> str | None:
+        query = urllib.parse.parse_qs(urllib.parse.urlsplit(request.path).query)
+        if query.get(TOKEN_PARAM):
+            return query[TOKEN_PARAM][0]
+        auth = request.headers.get("Authorization", "")
+        if auth.lower().startswith("bearer "):
+            return auth[7:].strip()
+        for cookie in request.headers.get_all("Cookie"):
+            for part in cookie.split(";"):
+                name, _, value = part.strip().partition("=")
+                if name == self.cookie_name:
+                    return value
+        return None
+
+    def _token_ok(self, given: str | None) -> bool:
+        return self.token is None or (given is not None and hmac.compare_digest(given.encode(), self.token.encode()))
+
+    def _refuse(self, connection: Any, why: str) -> Response:
+        self.refusals += 1
+        body = f"Modular Designer refused this connection: {why}\n"
+        return Response(403, "Forbidden", Headers({"Content-Type": "text/plain; charset=utf-8",
+                                                   "Content-Length": str(len(body.encode())),
+                                                   "Cache-Control": "no-store"}), body.encode())
+
+    def check(self, connection: Any, request: Request) -> Response | None:
+        """None to let the request through, else the refusal to send."""
+        headers = request.headers
+        host_header = headers.get("Host", "")
+        host, host_port = _split_host_header(host_header)
+        allowed_hosts = {urllib.parse.urlsplit(o).hostname for o in self.allowed_origins}
+        if self.token is None and not (is_loopback_host(host) or host in allowed_hosts):
+            return self._refuse(connection, f"the Host header {host_header!r} is not this designer's address "
+                                            "(open it at http://127.0.0.1:<port>/ or pass --allow-origin)")
+        websocket = headers.get("Upgrade", "").lower() == "websocket"
+        origin = headers.get("Origin")
+        if websocket and origin is not None:
+            try:
+                o = normalize_origin(origin)
+            except ValueError:
+                return self._refuse(connection, f"Origin {origin!r} is not allowed")
+            u = urllib.parse.urlsplit(o)
+            default = {"http": 80, "https": 443}[u.scheme]
+            same = u.hostname == host.strip("[]") and (u.port or default) == (host_port or default)
+            if not (same or o in self.allowed_origins):
+                return self._refuse(connection, f"Origin {origin!r} is not allowed (the designer accepts its own "
+                                                "page, and the origins given with --allow-origin)")
+        given = self._token_of(request)
+        if not self._token_ok(given):
+            what = "a wrong access token" if given else "no access token"
+            return self._refuse(connection, f"{what}; open the address the designer printed at start "
+                                            f"(it ends in ?{TOKEN_PARAM}=...)")
+        if self.token is not None and not websocket:
+            query = urllib.parse.parse_qs(urllib.parse.urlsplit(request.path).query)
+            if query.get(TOKEN_PARAM):
+                # Opened with ?token=: keep it in a cookie (sent along with the
+                # page's websocket) and drop it from the address bar.
+                path = urllib.parse.urlsplit(request.path).path or "/"
+                cookie = f"{self.cookie_name}={self.token}; Path=/; HttpOnly; SameSite=Strict"
+                return Response(302, "Found", Headers({"Location": path, "Set-Cookie": cookie,
+                                                       "Content-Length": "0", "Cache-Control": "no-store"}), b"")
+        return None
+
+
+# ------------------------------------------------------------ installation
+_construct_lock = threading.Lock()
+_pending: AccessPolicy | None = None
+_installed = False
+
+
+class _Proxy:
+    """Stands in for a module: some attributes replaced, the rest delegated."""
+
+    def __init__(self, real: Any, **overrides: Any):
+        self._real = real
+        self.__dict__.update(overrides)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._real, name)
+
+
+def _guarded_serve(handler, *args, process_request=None, **kwargs):
+    policy = _pending
+
+    if policy is None:
+        return websockets.asyncio.server.serve(handler, *args, process_request=process_request, **kwargs)
+
+    def check_then_serve(connection, request):
+        refusal = policy.check(connection, request)
+        if refusal is not None:
+            return refusal
+        return process_request(connection, request) if process_request is not None else None
+
+    return websockets.asyncio.server.serve(handler, *args, process_request=check_then_serve, **kwargs)
+
+
+def _install() -> None:
+    global _installed
+    if _installed:
+        return
+    from viser.infra import _infra
+
+    real = _infra.websockets
+    asyncio_proxy = _Proxy(real.asyncio, server=_Proxy(real.asyncio.server, serve=_guarded_serve))
+    _infra.websockets = _Proxy(real, asyncio=asyncio_proxy)
+    _installed = True
+
+
+@contextmanager
+def guarded_server(policy: AccessPolicy) -> Iterator[None]:
+    """Viser servers constructed inside this block check every request with
+    ``policy`` from their first connection on (viser binds its socket inside
+    ``ViserServer.__init__``, so the policy is in place before it listens)."""
+    global _pending
+    with _construct_lock:
+        _install()
+        _pending = policy
+        try:
+            yield
+        finally:
+            _pending = None

@@ -1,0 +1,153 @@
+"""``designer serve``: check the options, open the design, start, print where.
+
+Everything that can be wrong with the options is found before the server
+starts and reported in one line (exit status 2): a port out of range, a host
+name that does not resolve or an address this machine does not have, an
+``--examples`` folder that is not there, an ``--autosave`` path that is a
+directory or a file the designer did not write, a catalog whose meshes
+cannot be read. The server binds loopback unless told otherwise; beyond
+loopback it requires an access token (printed in the address, or given with
+``--token`` / ``MODULAR_DESIGNER_TOKEN``).
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import socket
+import threading
+from pathlib import Path
+
+from .._autosave import AutosaveFile
+from .._resources import EXAMPLES_DIR
+from ..core import DesignerError, load, load_catalog_file
+from ..core._meshes import default_mesh_library
+from ..examples import default_design
+from ..session import DEFAULT_AUTOSAVE, Session
+from ._app import DesignerApp
+from ._guard import AccessPolicy, is_loopback_host, new_token, normalize_origin
+
+TOKEN_ENV = "MODULAR_DESIGNER_TOKEN"
+
+
+def check_address(host: str, port: int) -> list[tuple]:
+    """Resolve ``host`` and check this machine can listen there; DesignerError if not."""
+    if not 0 <= port <= 65535:
+        raise DesignerError(f"--port {port}: a port is a number from 1 to 65535 (or 0 for any free port)")
+    try:
+        infos = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM)
+    except socket.gaierror as e:
+        raise DesignerError(f"--host {host}: cannot resolve this name ({e.strerror})") from None
+    if not infos:
+        raise DesignerError(f"--host {host}: the name has no addresses")
+    family, _type, _proto, _name, sockaddr = infos[0]
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        try:
+            s.bind((sockaddr[0], 0) + tuple(sockaddr[2:]))
+        except OSError as e:
+            if e.errno == errno.EADDRNOTAVAIL:
+                raise DesignerError(f"--host {host}: {sockaddr[0]} is not an address of this machine") from None
+            raise DesignerError(f"--host {host}: cannot listen there ({e.strerror})") from None
+    if port and port < 1024:
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((sockaddr[0], port) + tuple(sockaddr[2:]))
+            except PermissionError:
+                raise DesignerError(f"--port {port}: ports below 1024 need administrator rights; "
+                                    "choose a port from 1024 up") from None
+            except OSError:
+                pass  # busy: viser moves on to the next port, and we say so
+    return infos
+
+
+def listening_urls(host: str, port: int, token: str | None) -> tuple[str, list[str]]:
+    """A line saying where the server listens, and the addresses to open."""
+    q = f"?token={token}" if token else ""
+    if host in ("0.0.0.0", "::", ""):
+        what = "every IPv4 address" if host == "0.0.0.0" else "every address"
+        urls = [f"http://127.0.0.1:{port}/{q}"]
+        name = socket.gethostname()
+        if name and not is_loopback_host(name):
+            urls.append(f"http://{name}:{port}/{q}")
+        return f"listening on {host or '::'}:{port} ({what} of this machine)", urls
+    shown = f"[{host}]" if ":" in host else host
+    return f"listening on {shown}:{port}", [f"http://{shown}:{port}/{q}"]
+
+
+def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None = None,
+          autosave: str | None = None, catalog_file: str | None = None, examples_dir: str | None = None,
+          token: str | None = None, allow_origins: list[str] | None = None) -> int:
+    """Start the designer and run until interrupted (SIGINT/SIGTERM)."""
+    check_address(host, port)
+    token = token or os.environ.get(TOKEN_ENV) or None
+    if token is not None and len(token) < 8:
+        raise DesignerError("--token: use at least 8 characters (or leave it out to get a random one)")
+    if token is None and not is_loopback_host(host):
+        token = new_token()  # beyond loopback a secret is required
+    origins = []
+    for o in allow_origins or []:
+        try:
+            origins.append(normalize_origin(o))
+        except ValueError as e:
+            raise DesignerError(f"--allow-origin: {e}") from None
+    examples = Path(examples_dir).expanduser() if examples_dir else EXAMPLES_DIR
+    if not examples.is_dir():
+        raise DesignerError(f"--examples {examples}: no such folder")
+    if examples_dir and not any(examples.glob("*.json")):
+        print(f"note: --examples {examples} holds no .json files; the Files tab offers none")
+
+    catalog = None
+    meshes = default_mesh_library()
+    if catalog_file:
+        catalog = load_catalog_file(catalog_file)
+        meshes = meshes.with_folder(Path(catalog_file).expanduser().resolve().parent)
+        try:
+            meshes.check_types(catalog.types())
+        except DesignerError as e:
+            raise DesignerError(f"{catalog_file}: {e}") from None
+
+    file = AutosaveFile(Path(autosave).expanduser() if autosave else DEFAULT_AUTOSAVE)
+    file.check_usable()
+    design = load(Path(design_file), catalog=catalog) if design_file else None  # bad file: nothing touched
+    file.lock()  # held until the process ends
+    try:
+        for p in file.clean_temp_files():
+            print(f"removed {p.name}, a temporary file left by an earlier designer that was killed")
+        if design is not None:
+            session = Session(design, catalog=catalog, autosave=file, meshes=meshes)
+            session.check_meshes(design, design_file)
+            kept = file.keep_in_history()  # opening a file never destroys earlier work
+            if kept is not None:
+                print(f"the previous autosave is kept as {kept} (the last {file.history} are kept)")
+            session.save_now()
+        else:
+            session = Session.restore_or(default_design, autosave=file, catalog=catalog, meshes=meshes)
+        access = AccessPolicy(token=token, allowed_origins=frozenset(origins))
+        app = DesignerApp(session, host=host, port=port, examples_dir=examples, access=access)
+        try:
+            real = app.port
+            if port and real != port:
+                print(f"port {port} is busy; using {real}")
+            where, urls = listening_urls(host, real, token)
+            if token is None:
+                print(f"Modular Designer is running at {urls[0]}")
+            else:
+                print(f"Modular Designer is {where}; it needs its access token. Open:")
+                for u in urls:
+                    print(f"  {u}")
+            print(f"autosave: {file.path} (earlier versions in {file.history_dir})", flush=True)
+            stop = threading.Event()
+            signal.signal(signal.SIGTERM, lambda *_: stop.set())
+            try:
+                while not stop.wait(0.5):
+                    pass
+            except KeyboardInterrupt:
+                pass
+        finally:
+            app.stop()
+            print("stopped; the design is saved in", file.path)
+    finally:
+        file.close()
+    return 0
