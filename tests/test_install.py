@@ -173,9 +173,9 @@ def test_readme_start_block_works_pasted_as_is(scratch):
     reader = threading.Thread(target=lambda: [lines.put(l) for l in p.stdout] + [lines.put(None)], daemon=True)
     reader.start()
     try:
-        url = None
+        url = autosave = None
         deadline = time.monotonic() + 240
-        while url is None:
+        while url is None or autosave is None:  # 'autosave: PATH' follows 'running at URL'
             try:
                 line = lines.get(timeout=max(0.1, deadline - time.monotonic()))
             except queue.Empty:
@@ -183,13 +183,19 @@ def test_readme_start_block_works_pasted_as_is(scratch):
             if line is None:
                 pytest.fail(f"the Start block ended (exit {p.wait()}) before the designer ran:\n" + "".join(seen[-60:]))
             seen.append(line)
-            m = re.search(r"running at (http://\S+/)", line)
-            url = m.group(1) if m else None
+            if m := re.search(r"running at (http://\S+)", line):
+                url = m.group(1)
+            if m := re.match(r"autosave: (\S+)", line):
+                autosave = m.group(1)
         install_s = time.monotonic() - t0
+        assert is_inside(autosave, state), autosave
         with urllib.request.urlopen(url, timeout=10) as resp:
             assert resp.status == 200
             page = resp.read().decode("utf-8", "replace")
         assert "<html" in page.lower(), page[:300]
+        # serve installs its SIGTERM handler just after printing those lines;
+        # give it a moment so that the stop below is the graceful one.
+        time.sleep(1.0)
     finally:
         # Stop the block as Ctrl-C would stop a pasted one: signal its process
         # group, then wait until every process holding its output is gone (the
@@ -210,8 +216,6 @@ def test_readme_start_block_works_pasted_as_is(scratch):
         p.wait(timeout=10)
         reader.join(timeout=10)
     out = "".join(seen)
-    m = re.search(r"^autosave: (.*)$", out, re.M)
-    assert m and is_inside(m.group(1), state), out[-2000:]
     assert "stopped; the design is saved in" in out, out[-2000:]
 
     # The test command names an interpreter that now exists and has pytest.
