@@ -135,3 +135,16 @@ def test_a_trusted_catalog_folders_meshes_are_shown(tmp_path):
         page = h.page()
         page.upload("probe.json", _design_naming_mesh("probe.stl"))
         page.client.wait_for(lambda: page.client.has_scene_node("/design/p1/tool/mesh"))
+
+
+def test_a_click_on_a_port_another_page_just_took_is_answered():
+    with DesignerHarness(fig4_chain(1)) as h:
+        a, b = h.page(), h.page()
+        b.click_port("m2", 1)
+        b.attach("tool", 1)
+        h.settle()
+        # Page a's click was on its way as the marker went: the designer still answers it.
+        why = a._do(lambda: a.client.click_scene_node("/design/m2/base/port1", force=True), "a late click",
+                    expect_refusal=True)
+        assert "port m2:1 is no longer free" in why
+        assert ("m2", 1) not in a.free_port_markers()

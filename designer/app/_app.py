@@ -33,6 +33,9 @@ from ._scene import SceneView
 # so for every message it then drops. That is normal for a server.
 warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)
 
+TOMBSTONE_S = 3.0
+"""A taken port's marker stays (hidden) this long, so clicks already sent still get an answer."""
+
 ECHO_AFTER_S = 0.2
 """A page that has not moved a slider for this long is sent the design's value of it."""
 
@@ -66,7 +69,8 @@ class DesignerApp:
         self._panels: dict[int, ClientPanel] = {}
         self.events = EventWorker(self._handle_events)
         self.scene = SceneView(self.server, meshes=self.meshes, on_port_click=self._port_clicked,
-                               on_module_click=self._module_clicked, on_warning=self.session._warn)
+                               on_module_click=self._module_clicked, on_warning=self.session._warn,
+                               defer=self._defer)
         with self.session.lock:
             self.scene.sync(self.session.design, self.session.poses())
             self._unsubscribe = self.session.subscribe(self._on_change)
@@ -205,6 +209,15 @@ class DesignerApp:
                 panel.show_slider_values(ks)
                 for key in ks:  # once this page stops moving the slider: end it on the design's value
                     self.events.schedule(("echo", cid, key), ECHO_AFTER_S, lambda cid=cid, key=key: self._echo(cid, key))
+
+    def _defer(self, key, fn) -> None:
+        """Run ``fn`` with the session lock held, a moment from now (housekeeping)."""
+
+        def locked() -> None:
+            with self.session.lock:
+                fn()
+
+        self.events.schedule(key, TOMBSTONE_S, locked, background=True)
 
     def _echo(self, cid: int, key) -> None:
         with self.session.lock:

@@ -53,6 +53,7 @@ class EventWorker:
         self._cond = threading.Condition()
         self._pending: dict[tuple[int, Any], int] = {}
         self._timers: dict[Any, tuple[float, Callable[[], Any]]] = {}  # key -> (due, fn)
+        self._background: set[Any] = set()
         self._busy = False
         self._stopped = False
         self.handled = 0
@@ -69,31 +70,40 @@ class EventWorker:
                 self._pending[k] = self._pending.get(k, 0) + 1
             self._cond.notify()
 
-    def schedule(self, key: Any, delay: float, fn: Callable[[], Any]) -> None:
+    def schedule(self, key: Any, delay: float, fn: Callable[[], Any], *, background: bool = False) -> None:
         """Run ``fn()`` on the worker ``delay`` seconds from now; scheduling
-        the same ``key`` again postpones it (a debounce)."""
+        the same ``key`` again postpones it (a debounce). ``background``
+        tasks (housekeeping nobody sees) do not count in :meth:`wait_idle`."""
         with self._cond:
             self._timers[key] = (time.monotonic() + delay, fn)
+            if background:
+                self._background.add(key)
+            else:
+                self._background.discard(key)
             self._cond.notify()
 
     def pending(self, client_id: int, key: Any) -> bool:
         with self._cond:
             return self._pending.get((client_id, key), 0) > 0
 
+    def _idle(self) -> bool:
+        return not self._queue and not self._busy and all(k in self._background for k in self._timers)
+
     def idle(self) -> bool:
         with self._cond:
-            return not self._queue and not self._busy and not self._timers
+            return self._idle()
 
     def wait_idle(self, timeout: float = 10.0) -> bool:
-        """Block until every event queued so far, and every scheduled task,
-        has been handled."""
+        """Block until every event queued so far, and every scheduled task
+        (but background ones), has been handled."""
         with self._cond:
-            return self._cond.wait_for(lambda: (not self._queue and not self._busy and not self._timers)
-                                       or self._stopped, timeout)
+            return self._cond.wait_for(lambda: self._idle() or self._stopped, timeout)
 
     def _due(self) -> list[Callable[[], Any]]:
         now = time.monotonic()
         due = [k for k, (t, _fn) in self._timers.items() if t <= now]
+        for k in due:
+            self._background.discard(k)
         return [self._timers.pop(k)[1] for k in due]
 
     def _take(self) -> tuple[list[PageEvent], list[Callable[[], Any]]] | None:

@@ -328,6 +328,11 @@ class ClientPanel:
     # --------------------------------------------------------- selection
     def on_port_click(self, module: str, port: int) -> None:
         ref = PortRef(module, port)
+        d = self.app.session.design
+        if not d.has_module(module) or d.connection_at(ref) is not None:
+            # Clicked just as another edit took the port (its marker was still on the page).
+            self.message(f"port {ref} is no longer free (another edit just used it)", error=True)
+            return
         with self._lock:
             ports = [p for p in self.sel.ports if p != ref] + [ref]
             self.sel = Selection(ports=ports[-2:], module=None)

@@ -35,6 +35,7 @@ class _LinkNodes:
     frame: viser.FrameHandle
     mesh: object | None
     extras: dict[str, object] = field(default_factory=dict)  # name -> handle (ports, axes, labels)
+    hidden: dict[str, object] = field(default_factory=dict)  # port markers of ports just taken, soon removed
     pose: np.ndarray | None = None
 
 
@@ -43,8 +44,12 @@ class SceneView:
 
     def __init__(self, server: viser.ViserServer, *, meshes: MeshLibrary | None = None,
                  on_port_click: Callable | None = None, on_module_click: Callable | None = None,
-                 on_warning: Callable[[str], None] | None = None):
+                 on_warning: Callable[[str], None] | None = None,
+                 defer: Callable[[object, Callable[[], None]], None] | None = None):
+        """``defer(key, fn)`` runs ``fn`` a moment later (with the session lock
+        held); without it, markers of taken ports are removed at once."""
         self.server = server
+        self.defer = defer
         self.meshes = meshes or default_mesh_library()
         self.on_warning = on_warning
         self.on_port_click = on_port_click
@@ -136,10 +141,29 @@ class SceneView:
             if nm == "name":
                 continue
             if nm not in want:
-                nodes.extras.pop(nm).remove()
+                h = nodes.extras.pop(nm)
+                if nm.startswith("port") and self.defer is not None:
+                    # A port just taken: hide its marker and remove it a moment later,
+                    # so a click already on its way still reaches the designer (which
+                    # says the port is taken) instead of vanishing with the node.
+                    h.visible = False
+                    nodes.hidden[nm] = h
+                    self.defer(("reap", l.module, l.index, nm), lambda n=nodes, nm=nm: self._reap(n, nm))
+                else:
+                    h.remove()
         for nm, make in want.items():
             if nm not in nodes.extras:
-                nodes.extras[nm] = make()
+                h = nodes.hidden.pop(nm, None)
+                if h is not None:
+                    h.visible = True
+                    nodes.extras[nm] = h
+                else:
+                    nodes.extras[nm] = make()
+
+    def _reap(self, nodes: "_LinkNodes", nm: str) -> None:
+        h = nodes.hidden.pop(nm, None)
+        if h is not None:
+            h.remove()
 
     @staticmethod
     def _is_leaf_end(design: Design, l: LinkRef) -> bool:
@@ -154,8 +178,9 @@ class SceneView:
 
     def _remove_link(self, key) -> None:
         nodes = self._links.pop(key)
-        for h in nodes.extras.values():
+        for h in [*nodes.extras.values(), *nodes.hidden.values()]:
             h.remove()
+        nodes.hidden.clear()
         if nodes.mesh is not None:
             nodes.mesh.remove()
         nodes.frame.remove()

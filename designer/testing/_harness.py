@@ -160,10 +160,11 @@ class DesignerPage:
         return self.client.world_transform(f"/design/{module}/{link}")
 
     def free_port_markers(self) -> list[tuple[str, int]]:
+        """(module, port) of every free-port marker the page shows."""
         out = []
         for n in self.client.scene_names("/design"):
             m = re.fullmatch(r"/design/([^/]+)/([^/]+)/port(\d+)", n)
-            if m and self.client.scene_node(n).owner == "":
+            if m and self.client.scene_node(n).owner == "" and self.client.is_visible(n):
                 out.append((m.group(1), int(m.group(3))))
         return sorted(out)
 
@@ -241,7 +242,8 @@ class DesignerPage:
         self._do(lambda: self.client.set_gui_value(label, str(value)), f"choosing {label!r} = {value!r}")
 
     def click_port(self, module: str, port: int) -> None:
-        name = next((n for n in self.client.scene_names(f"/design/{module}") if n.endswith(f"/port{port}")), None)
+        name = next((n for n in self.client.scene_names(f"/design/{module}") if n.endswith(f"/port{port}")
+                     and self.client.is_visible(n)), None)
         if name is None:
             raise LookupError(f"no free port marker {module}:{port} on the page "
                               f"(free ports: {_some(f'{m}:{p}' for m, p in self.free_port_markers())})")
