@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ._resources import MESH_DIR
 from .core import (
     DesignerError,
     aim_document,
@@ -49,6 +48,13 @@ def _catalog(catalog_path: str | None):
         if cat[name] is not builtin[name]:
             print(f"note: {catalog_path} replaces the built-in module type {name!r}", file=sys.stderr)
     return cat
+
+
+def _meshes(catalog_path: str | None):
+    """The mesh folders the designer trusts: its own, and a --catalog file's."""
+    from .core._meshes import default_mesh_library
+
+    return default_mesh_library([Path(catalog_path).resolve().parent] if catalog_path else [])
 
 
 def _load(path: str, catalog_path: str | None = None):
@@ -85,6 +91,10 @@ def cmd_metrics(a) -> int:
 
 def cmd_validate(a) -> int:
     d = _load(a.file, a.catalog)
+    try:  # the page would refuse a design whose meshes it cannot read
+        _meshes(a.catalog).check_types([d.catalog[t] for t in sorted({m.type for m in d.modules})])
+    except DesignerError as e:
+        raise DesignerError(f"{a.file}: {e}") from None
     m = metrics(d, pattern_budget=0)
     print(f"{a.file}: valid design: {m['modules']} modules, {m['links']} links, {m['joints']} joints, "
           f"{m['loops']} loop(s), {m['molecules']} molecule(s)")
@@ -131,10 +141,20 @@ def cmd_export_urdf(a) -> int:
     d = _load(a.file, a.catalog)
     out = Path(a.output)
     if a.mesh_dir:
-        mesh_dir = a.mesh_dir
-    else:  # the repository's static_meshes/, as seen from where the URDF is written
-        mesh_dir = os.path.relpath(MESH_DIR, out.resolve().parent)
-    res = export_urdf(d, mesh_dir=mesh_dir)
+        res = export_urdf(d, mesh_dir=a.mesh_dir)
+    else:
+        # Each mesh where it lies (the designer's mesh folder or the --catalog
+        # file's), as seen from where the URDF is written.
+        library = _meshes(a.catalog)
+        here = out.resolve().parent
+
+        def filename(name: str) -> str:
+            try:
+                return os.path.relpath(library.path(name), here)
+            except DesignerError as e:
+                raise DesignerError(f"{a.file}: {e} (pass --mesh-dir DIR to name the meshes' folder yourself)") from None
+
+        res = export_urdf(d, mesh_filename=filename)
     out.write_text(res.xml)
     print(f"wrote {a.output}")
     for cut in res.cut_connections:

@@ -218,3 +218,29 @@ def test_serving_beyond_loopback_prints_the_real_address_and_requires_the_token(
     finally:
         p.terminate()
         p.wait(10)
+
+
+def test_the_command_line_resolves_meshes_in_trusted_folders_only(tmp_path):
+    from designer.cli import main
+
+    # A catalog file's own folder is trusted: its mesh is found there, for URDF and validate.
+    folder = tmp_path / "my_types"
+    folder.mkdir()
+    shutil.copy(MESH_DIR / "tool.stl", folder / "probe.stl")
+    t = builtin_catalog()["tool"].model_dump(mode="json")
+    t["name"], t["links"][0]["mesh"] = "probe", "probe.stl"
+    (folder / "catalog.json").write_text(json.dumps(t))
+    design = json.loads(design_with_mesh("probe.stl"))
+    del design["catalog"]
+    (tmp_path / "d.json").write_text(json.dumps(design))
+    out = tmp_path / "out" / "robot.urdf"
+    out.parent.mkdir()
+    assert main(["export-urdf", str(tmp_path / "d.json"), "--catalog", str(folder / "catalog.json"), "-o", str(out)]) == 0
+    names = [line.split('filename="')[1].split('"')[0] for line in out.read_text().splitlines() if 'filename="' in line]
+    assert names and all((out.parent / n).resolve().is_file() for n in names)
+    assert any((out.parent / n).resolve() == (folder / "probe.stl").resolve() for n in names)
+    assert main(["validate", str(tmp_path / "d.json"), "--catalog", str(folder / "catalog.json")]) == 0
+    # Without that catalog, a design naming a mesh nobody trusts is not valid for the page.
+    (tmp_path / "e.json").write_text(design_with_mesh("probe.stl").decode())
+    assert main(["validate", str(tmp_path / "e.json")]) == 2
+    assert main(["export-urdf", str(tmp_path / "e.json"), "-o", str(out)]) == 2

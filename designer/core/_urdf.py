@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
+from typing import Callable
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -167,6 +168,7 @@ def export_urdf(
     *,
     mesh_dir: str | os.PathLike | None = "static_meshes",
     mesh_uri_prefix: str | None = None,
+    mesh_filename: Callable[[str], str] | None = None,
     robot_name: str = "modular_design",
     limit_effort: float = 10.0,
     limit_velocity: float = 3.0,
@@ -177,7 +179,8 @@ def export_urdf(
     relative to wherever the URDF is loaded from; pass an absolute folder to
     make it location-independent), or ``<mesh_uri_prefix><file>`` when a
     prefix such as ``"package://modular_designer/static_meshes/"`` or
-    ``"file:///abs/path/"`` is given.
+    ``"file:///abs/path/"`` is given; ``mesh_filename(name)``, if given,
+    decides each one (the CLI resolves names in the trusted mesh folders).
     """
     model = model_of(design)
     layout = design.layout
@@ -199,7 +202,8 @@ def export_urdf(
         if spec.mesh:
             mat = f"{t.name}_{spec.name}"
             materials[mat] = spec.color
-            fn = quoteattr(_mesh_filename(spec.mesh, mesh_dir, mesh_uri_prefix))
+            fn = quoteattr(mesh_filename(spec.mesh) if mesh_filename is not None
+                           else _mesh_filename(spec.mesh, mesh_dir, mesh_uri_prefix))
             body += [
                 "    <visual>",
                 '      <origin xyz="0 0 0" rpy="0 0 0"/>',
