@@ -134,29 +134,37 @@ def cmd_fk(a) -> int:
 
 
 def cmd_export_urdf(a) -> int:
-    import os
-
     from .core._urdf import export_urdf
 
     d = _load(a.file, a.catalog)
     out = Path(a.output)
+    copied: list[Path] = []
     if a.mesh_dir:
         res = export_urdf(d, mesh_dir=a.mesh_dir)
     else:
-        # Each mesh where it lies (the designer's mesh folder or the --catalog
-        # file's), as seen from where the URDF is written.
+        # A URDF that travels: its meshes are copied beside it (meshes/),
+        # each taken from where it lies in the trusted folders.
+        import shutil
+
         library = _meshes(a.catalog)
-        here = out.resolve().parent
+        folder = out.resolve().parent / "meshes"
+        chosen: dict[str, Path] = {}
 
         def filename(name: str) -> str:
             try:
-                return os.path.relpath(library.path(name), here)
+                chosen[name] = library.path(name)
             except DesignerError as e:
                 raise DesignerError(f"{a.file}: {e} (pass --mesh-dir DIR to name the meshes' folder yourself)") from None
+            return f"meshes/{name}"
 
         res = export_urdf(d, mesh_filename=filename)
+        for name, src in sorted(chosen.items()):
+            dst = folder / name
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+            copied.append(dst)
     out.write_text(res.xml)
-    print(f"wrote {a.output}")
+    print(f"wrote {a.output}" + (f" and {len(copied)} meshes in {out.parent / 'meshes'}/" if copied else ""))
     for cut in res.cut_connections:
         print(f"note: {cut}", file=sys.stderr)
     return 0
@@ -242,7 +250,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--q", metavar="VALUES.json", help="JSON object mapping joint-axis names (J3_q2) to radians")
     sp = add("export-urdf", cmd_export_urdf, "export the design as URDF (loops cut at a connector)")
     sp.add_argument("-o", "--output", required=True, metavar="OUT.urdf")
-    sp.add_argument("--mesh-dir", help="folder the URDF names for its meshes (default: static_meshes/ relative to OUT)")
+    sp.add_argument("--mesh-dir", help="folder the URDF names for its meshes, copying nothing (default: the meshes "
+                                       "are copied into meshes/ beside OUT and named from there)")
     sp = add("workspace", cmd_workspace, "sample the reachable positions of an end-effector")
     sp.add_argument("--samples", type=_positive_int, required=True)
     sp.add_argument("--tool", metavar="LINK", help="link label (default: the last end-effector)")

@@ -237,8 +237,9 @@ def test_the_command_line_resolves_meshes_in_trusted_folders_only(tmp_path):
     out.parent.mkdir()
     assert main(["export-urdf", str(tmp_path / "d.json"), "--catalog", str(folder / "catalog.json"), "-o", str(out)]) == 0
     names = [line.split('filename="')[1].split('"')[0] for line in out.read_text().splitlines() if 'filename="' in line]
-    assert names and all((out.parent / n).resolve().is_file() for n in names)
-    assert any((out.parent / n).resolve() == (folder / "probe.stl").resolve() for n in names)
+    assert names and all((out.parent / n).is_file() for n in names)  # copied beside the URDF: it travels
+    assert (out.parent / "meshes" / "probe.stl").read_bytes() == (folder / "probe.stl").read_bytes()
+    assert "meshes/probe.stl" in names
     assert main(["validate", str(tmp_path / "d.json"), "--catalog", str(folder / "catalog.json")]) == 0
     # Without that catalog, a design naming a mesh nobody trusts is not valid for the page.
     (tmp_path / "e.json").write_text(design_with_mesh("probe.stl").decode())

@@ -125,6 +125,10 @@ def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None 
         else:
             session = Session.restore_or(default_design, autosave=file, catalog=catalog, meshes=meshes)
         access = AccessPolicy(token=token, allowed_origins=frozenset(origins))
+        stop = threading.Event()
+        # Before anything is printed: a SIGTERM sent as soon as the address
+        # appears must still stop the designer gracefully (final autosave).
+        signal.signal(signal.SIGTERM, lambda *_: stop.set())
         app = DesignerApp(session, host=host, port=port, examples_dir=examples, access=access)
         try:
             real = app.port
@@ -138,8 +142,6 @@ def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None 
                 for u in urls:
                     print(f"  {u}")
             print(f"autosave: {file.path} (earlier versions in {file.history_dir})", flush=True)
-            stop = threading.Event()
-            signal.signal(signal.SIGTERM, lambda *_: stop.set())
             try:
                 while not stop.wait(0.5):
                     pass
