@@ -148,3 +148,21 @@ def test_a_click_on_a_port_another_page_just_took_is_answered():
                     expect_refusal=True)
         assert "port m2:1 is no longer free" in why
         assert ("m2", 1) not in a.free_port_markers()
+
+
+def test_harness_lookups_that_fail_name_a_few_candidates_not_thousands():
+    from designer.core import Design
+
+    d = Design().place("robmat")
+    while len(d.modules) < 80:  # a long chain: hundreds of sliders and port markers
+        d = d.attach("robmat", 1, (d.modules[-1].id, 4))
+    with DesignerHarness(d) as h:
+        page = h.page()
+        for call in (lambda: page.client.gui_by_label("J9999_q1"), lambda: page.click_port("m7", 4),
+                     lambda: page.click_module("m999"), lambda: page.open_example("no_such_example"),
+                     lambda: h.session.design.module("m999")):
+            with pytest.raises((LookupError, Exception)) as e:
+                call()
+            assert len(str(e.value)) < 400, str(e.value)
+        with pytest.raises(KeyError, match="closest labels: .*J9_q1"):
+            page.client.gui_by_label("J9_q11")
