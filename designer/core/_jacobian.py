@@ -26,7 +26,9 @@ origin*, **not** the velocity of the link origin. Use
 :func:`body_jacobian` for the twist in the link's own frame
 (``T^-1 Tdot = [V_b]``, ``V_b = Ad(T^-1) V_s``).
 
-Everything is numpy only and pure: no state, inputs are not modified.
+The walk itself (world screws of the axes on the path) is the compiled
+kernel ``designer.core._fk_kernels.space_screws``, the same per-link walk as
+FK; the rest is numpy. Pure: no state, inputs are not modified.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _se3
+from ._kinematics import ShapeError, _kernels, joint_array
 
 __all__ = [
     "body_jacobian",
@@ -48,14 +51,13 @@ __all__ = [
 
 
 def _check_q(model, q) -> np.ndarray:
-    q = np.asarray(q, dtype=float)
-    assert q.shape[-1:] == (model.n_axes,), f"expected (..., {model.n_axes}) joint values, got shape {q.shape}"
-    return q
+    return joint_array(q, model.n_axes)
 
 
 def _check_link(model, link) -> int:
     link = int(link)
-    assert 0 <= link < model.n_links, f"link index {link} out of range (model has {model.n_links} links)"
+    if not 0 <= link < model.n_links:
+        raise ShapeError(f"link index {link} out of range (model has {model.n_links} links)")
     return link
 
 
@@ -88,24 +90,18 @@ def space_jacobian(model, q: np.ndarray, link: int, poses: np.ndarray | None = N
     q = _check_q(model, q)
     link = _check_link(model, link)
     batch = q.shape[:-1]
-    if poses is None:
-        poses = model.fk(q)
-    assert poses.shape == batch + (model.n_links, 4, 4), f"poses must be fk(q), got shape {poses.shape}"
-    J = np.zeros(batch + (6, model.n_axes))
-    for j in tree_path(model, link):
-        axes = model.qidx[j]
-        if not np.any(axes >= 0):
-            continue
-        p = int(model.parent[j])
-        T = poses[..., p, :, :] if p >= 0 else np.broadcast_to(np.eye(4), batch + (4, 4))
-        T = T @ model.pre[j]
-        for k, a in enumerate(axes):
-            if a < 0:
-                continue
-            S = model.screws[j, k]
-            J[..., :, a] += np.einsum("...ij,j->...i", _se3.adjoint(T), S)
-            T = T @ _se3.exp_twist(S, q[..., a])
-    return J
+    shape = batch + (model.n_links, 4, 4)
+    poses = model.fk(q) if poses is None else np.asarray(poses, dtype=np.float64)
+    if poses.shape != shape:
+        raise ShapeError(f"poses must be fk(q), of shape {shape}, got shape {poses.shape}")
+    B = int(np.prod(batch))
+    prog = model._program
+    path = np.array([j for j in tree_path(model, link) if prog.lo[j + 1] > prog.lo[j]], dtype=np.int64)
+    J = np.zeros((B, 6, model.n_axes))
+    if path.size:
+        _kernels().space_screws(np.ascontiguousarray(q.reshape(B, model.n_axes)),
+                                np.ascontiguousarray(poses.reshape((B,) + shape[-3:])), path, *prog, J)
+    return J.reshape(batch + (6, model.n_axes))
 
 
 def body_jacobian(model, q: np.ndarray, link: int, poses: np.ndarray | None = None) -> np.ndarray:

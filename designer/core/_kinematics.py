@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,28 +33,67 @@ from ._forest import UnionFind
 from ._tolerance import tol
 
 K_MAX = 3  # most axes any internal joint has (spherical)
-FK_CHUNK = 512  # configurations per batched walk (bench/bench_fk.py measures the effect)
 
 
-def _screw_frame(S: np.ndarray) -> tuple[np.ndarray, int, float]:
-    """A frame G with exp([S] t) = G J(t) G^-1, J a z rotation (with pitch h
-    times t along z) for |w| = 1, or a z translation for w = 0."""
-    w, v = S[:3], S[3:]
-    nw = np.linalg.norm(w)
-    if nw > 0.5:
-        z = w / nw
-        h = float(z @ v)
-        origin = np.cross(z, v)  # the point on the axis closest to the origin
-        kind = 1
-    else:
-        z = v / np.linalg.norm(v)
-        h, origin, kind = 0.0, np.zeros(3), 2
-    x = np.cross(z, [1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.cross(z, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
+def _kernels():
+    """designer.core._fk_kernels, imported on first use (it imports numba,
+    a quarter of a second, which ``designer --version`` and the commands
+    without FK need not pay)."""
+    from . import _fk_kernels
+
+    return _fk_kernels
+
+
+class ShapeError(ValueError, AssertionError):
+    """An array of the wrong shape or kind given to the kinematics. Raised
+    (not asserted, so also under ``python -O``): the compiled kernels index
+    without bounds checks. An AssertionError too, as the checks once were."""
+
+
+def joint_array(q, n_axes: int) -> np.ndarray:
+    """q as float64 with last dimension ``n_axes`` (any leading batch
+    dimensions; float32 and integer values are converted, complex refused)."""
+    a = np.asarray(q)
+    if a.dtype.kind == "c":
+        raise ShapeError(f"joint values must be real, got dtype {a.dtype}")
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim == 0 or a.shape[-1] != n_axes:
+        raise ShapeError(f"expected {n_axes} joint values (shape (..., {n_axes})), got shape {a.shape}")
+    return a
+
+
+def _screw_frames(S: np.ndarray):
+    """Frames G (m, 4, 4) with exp([S] t) = G J(t) G^-1 for twists S (m, 6):
+    J a z rotation (with pitch h times t along z) for |w| = 1 (kind 1), or a
+    z translation for w = 0 (kind 2). Returns (G, kind, pitch)."""
+    w, v = S[:, :3], S[:, 3:]
+    nw = np.linalg.norm(w, axis=1)
+    rev = nw > 0.5
+    nv = np.linalg.norm(v, axis=1)
+    z = np.where(rev[:, None], w / np.where(rev, nw, 1.0)[:, None], v / np.where(rev | (nv == 0), 1.0, nv)[:, None])
+    pitch = np.where(rev, np.einsum("ij,ij->i", z, v), 0.0)
+    origin = np.where(rev[:, None], np.cross(z, v), 0.0)  # the point on the axis closest to the origin
+    ref = np.where((np.abs(z[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    x = np.cross(z, ref)
+    x /= np.linalg.norm(x, axis=1)[:, None]
     y = np.cross(z, x)
-    G = np.eye(4)
-    G[:3, 0], G[:3, 1], G[:3, 2], G[:3, 3] = x, y, z, origin
-    return G, kind, h
+    G = np.zeros((len(S), 4, 4))
+    G[:, :3, 0], G[:, :3, 1], G[:, :3, 2], G[:, :3, 3], G[:, 3, 3] = x, y, z, origin, 1.0
+    return G, np.where(rev, 1, 2).astype(np.int64), pitch
+
+
+class Program(NamedTuple):
+    """A model's FK as the kernels run it (designer.core._fk_kernels): link
+    i's relative transform is A0[i] @ J(q[axis[o]]) @ A[o] @ ... over its ops
+    o = lo[i] .. lo[i+1]-1; fixed factors are 3x4 rows, row-major (12)."""
+
+    parent: np.ndarray  # (n,) int64, -1 for a root link
+    A0: np.ndarray  # (n, 12)
+    lo: np.ndarray  # (n + 1,) int64
+    axis: np.ndarray  # (m,) int64 index into q
+    kind: np.ndarray  # (m,) int64: 1 revolute (with pitch), 2 prismatic
+    pitch: np.ndarray  # (m,)
+    A: np.ndarray  # (m, 12)
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,121 +132,47 @@ class KinematicModel:
 
     # -------------------------------------------------------------- FK
     @cached_property
-    def _factors(self):
-        """Each link's relative transform factored as
-        ``A0 @ J(q_a) @ A1 @ J(q_b) @ A2 @ J(q_c) @ A3`` where J is a rotation
-        about (or translation along) z: every screw exp([S] t) = G J(t) G^-1
-        with G a fixed frame whose z axis is the screw axis. Padding slots
-        have J = I (their q index picks an appended zero)."""
+    def _program(self) -> Program:
+        """Each link's relative transform ``pre @ exp(S_1 q_a) .. @ post``
+        factored as ``A0 @ J(q_a) @ A1 @ J(q_b) .. @ A_last``: every screw is
+        exp([S] t) = G J(t) G^-1 with G a fixed frame whose z axis is the
+        screw axis, J a rotation about (or translation along) z. Built once
+        per compiled model, for all links at once."""
         n = self.n_links
-        A = np.tile(np.eye(4), (n, K_MAX + 1, 1, 1))
-        kind = np.zeros((n, K_MAX), dtype=np.int8)  # 0 none, 1 revolute, 2 prismatic
-        pitch = np.zeros((n, K_MAX))
-        for i in range(n):
-            left = self.pre[i]
-            for k in range(K_MAX):
-                if self.qidx[i, k] < 0:
-                    continue
-                G, kd, h = _screw_frame(self.screws[i, k])
-                A[i, k] = left @ G
-                left = _se3.inv(G)
-                kind[i, k], pitch[i, k] = kd, h
-            A[i, K_MAX] = left @ self.post[i]
-        # The same factors as a program per link for the batched walk. Active
-        # slots come first (compile_design fills them in order).
-        program = []
-        for i in range(n):
-            active = [k for k in range(K_MAX) if self.qidx[i, k] >= 0]
-            assert active == list(range(len(active))), "active screw slots must come first"
-            ops = []
-            for k in active:
-                after = A[i, k + 1] if k + 1 < len(active) else A[i, K_MAX]
-                ops.append((int(self.qidx[i, k]), int(kind[i, k]), float(pitch[i, k]), after.copy()))
-            A0 = A[i, 0] if active else A[i, 0] @ A[i, K_MAX]
-            program.append((int(self.parent[i]), A0.copy(), ops))
-        return A, kind, pitch, program
-
-    @cached_property
-    def _child_counts(self) -> np.ndarray:
-        return np.bincount(self.parent[self.parent >= 0], minlength=self.n_links)
+        active = self.qidx >= 0
+        na = active.sum(axis=1)
+        assert np.array_equal(active, np.arange(K_MAX) < na[:, None]), "active screw slots must come first"
+        lo = np.zeros(n + 1, dtype=np.int64)
+        lo[1:] = np.cumsum(na)
+        m = int(lo[-1])
+        link = np.repeat(np.arange(n), na)  # link of each op (ops are in link, slot order)
+        G, kind, pitch = _screw_frames(self.screws[active])
+        A0 = self.pre @ self.post
+        has = na > 0
+        A0[has] = self.pre[has] @ G[lo[:-1][has]]
+        last = np.arange(m) == lo[link + 1] - 1
+        right = np.where(last[:, None, None], self.post[link], G[np.minimum(np.arange(m) + 1, m - 1)])
+        A = _se3.inv(G) @ right
+        axis = self.qidx[active].astype(np.int64)
+        assert m == 0 or (axis.min() >= 0 and axis.max() < self.n_axes)
+        flat = (lambda T: np.ascontiguousarray(T[:, :3, :].reshape(-1, 12)))
+        return Program(np.ascontiguousarray(self.parent, dtype=np.int64), flat(A0), lo, axis, kind,
+                       np.ascontiguousarray(pitch), flat(A))
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """T_world_link for every link: q (..., n_axes) -> (..., n_links, 4, 4).
 
-        Two evaluation orders give the same poses: for one or a few
-        configurations, all relative transforms are built at once across
-        links and then composed down the tree; for a large batch, the tree is
-        walked once and every step is vectorised across the batch (batch-last
-        3x4 poses, one small GEMM per fixed factor)."""
-        q = np.asarray(q, dtype=float)
-        assert q.shape[-1] == self.n_axes, f"expected {self.n_axes} joint values, got shape {q.shape}"
+        A pure function of q: one compiled walk down the tree per
+        configuration (designer.core._fk_kernels.fk), the same code for one
+        configuration and for a batch. float32 and integer q are converted
+        to float64; the result is float64."""
+        q = joint_array(q, self.n_axes)
         batch = q.shape[:-1]
-        B = int(np.prod(batch)) if batch else 1
-        flat = q.reshape(B, self.n_axes)
-        if B < 8:
-            out = np.stack([self._fk_one(x) for x in flat])
-        else:  # chunks keep each step's arrays in cache
-            buf = np.empty((self.n_links, 4, B, 4))  # [link, row, config, column]
-            buf[:, 3, :, :3] = 0.0
-            buf[:, 3, :, 3] = 1.0
-            for k in range(0, B, FK_CHUNK):
-                self._fk_batched(flat[k:k + FK_CHUNK], buf[:, :, k:k + FK_CHUNK])
-            out = buf.transpose(2, 0, 1, 3)
-        shape = batch + (self.n_links, 4, 4)
-        return out if out.shape == shape else out.reshape(shape)
-
-    def _fk_one(self, q: np.ndarray) -> np.ndarray:
-        A, kind, pitch, _ = self._factors
-        n = self.n_links
-        qv = np.append(q, 0.0)[self.qidx]  # (n, K); padding picks the zero
-        J = np.tile(np.eye(4), (n, K_MAX, 1, 1))
-        rev = kind == 1
-        c, s = np.cos(qv), np.sin(qv)
-        J[..., 0, 0] = np.where(rev, c, 1.0)
-        J[..., 1, 1] = J[..., 0, 0]
-        J[..., 0, 1] = np.where(rev, -s, 0.0)
-        J[..., 1, 0] = np.where(rev, s, 0.0)
-        J[..., 2, 3] = np.where(kind == 2, qv, 0.0) + pitch * qv
-        rel = A[:, 0] @ J[:, 0] @ A[:, 1] @ J[:, 1] @ A[:, 2] @ J[:, 2] @ A[:, 3]
-        rel_list = list(rel)
-        T = [None] * n
-        for i, p in enumerate(self.parent.tolist()):
-            T[i] = rel_list[i] if p < 0 else T[p] @ rel_list[i]
-        return np.stack(T) if n else np.zeros((0, 4, 4))
-
-    def _fk_batched(self, q: np.ndarray, buf: np.ndarray) -> None:
-        """Poses for q (B, n_axes) into ``buf`` (n_links, 4, B, 4), [link,
-        row, config, column], walking the tree once.
-
-        A pose is kept as (3, B, 4): rows, configurations, columns. A fixed
-        factor A is then one GEMM ((3B, 4) @ A), and a z rotation is one
-        complex multiply: columns (x, y) viewed as x + iy turn into
-        (x c + y s) + i (y c - x s) = (x + iy) e^{-i q}."""
-        _, _, _, program = self._factors
-        B = q.shape[0]
-        rot = np.exp(-1j * q.T)  # (n_axes, B)
-        qT = q.T
-        cols: dict[int, np.ndarray] = {}
-        pending = self._child_counts.copy()
-        for i, (p, A0, ops) in enumerate(program):
-            if p < 0:
-                T = np.repeat(A0[None, :3, :], B, axis=0).transpose(1, 0, 2).copy()  # (3, B, 4)
-            else:
-                T = (cols[p].reshape(-1, 4) @ A0).reshape(3, B, 4)
-                pending[p] -= 1
-                if not pending[p]:
-                    del cols[p]
-            for a, kd, h, Ak in ops:
-                if kd == 1:
-                    T.view(np.complex128)[..., 0] *= rot[a]
-                    if h:
-                        T[..., 3] += T[..., 2] * (h * qT[a])
-                else:
-                    T[..., 3] += T[..., 2] * qT[a]
-                T = (T.reshape(-1, 4) @ Ak).reshape(3, B, 4)
-            if pending[i]:
-                cols[i] = T
-            buf[i, :3] = T
+        B = int(np.prod(batch))
+        Q = np.ascontiguousarray(q.reshape(B, self.n_axes))
+        out = np.empty((B, self.n_links, 4, 4))
+        _kernels().fk(Q, *self._program, out)
+        return out.reshape(batch + (self.n_links, 4, 4))
 
     def closure_residual(self, poses: np.ndarray, chords=None) -> np.ndarray:
         """Stacked 6-vectors (rotation vector, translation) of loop errors."""
