@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import ast
 import json
+import math
 import operator
+import unicodedata
+import warnings
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -23,6 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from . import _se3
 from ._errors import CatalogError
+from ._limits import limits, parse_json, read_text
 
 Gender = Literal["male", "female", "genderless"]
 JointType = Literal["s", "r", "p"]
@@ -39,51 +43,146 @@ _OPS = {
     ast.USub: operator.neg,
     ast.UAdd: operator.pos,
 }
+ARITHMETIC = "numbers, parameters, + - * / ** and parentheses"
+
+
+class FieldError(ValueError):
+    """A problem with one value inside the data being validated; ``loc`` is
+    its place below the model that raised it (joints.0.home.0.3), so the
+    message can name the field as pydantic names the others."""
+
+    def __init__(self, loc: tuple, message: str):
+        super().__init__(message)
+        self.loc = tuple(loc)
+        self.message = message
+
+
+def _short(expr: str, n: int = 40) -> str:
+    return repr(expr) if len(expr) <= n else repr(expr[:n]) + "..."
+
+
+def _tree_size(tree: ast.AST) -> tuple[int, int]:
+    """(nodes, depth) of a syntax tree, without recursion."""
+    nodes, depth, stack = 0, 0, [(tree, 1)]
+    while stack:
+        node, d = stack.pop()
+        nodes += 1
+        depth = max(depth, d)
+        stack.extend((child, d + 1) for child in ast.iter_child_nodes(node))
+    return nodes, depth
 
 
 def evaluate(expr: Any, parameters: dict[str, float]) -> float:
-    """A number, or an arithmetic expression over named parameters ("-w/2")."""
-    if isinstance(expr, bool):
-        raise ValueError(f"expected a number, got {expr!r}")
+    """A number, or an arithmetic expression over named parameters ("-w/2").
+
+    Raises ValueError saying, in a user's terms, what is wrong: not a number
+    (true, null, a string that is not arithmetic), too long or too deeply
+    nested (see docs/limits.md), an unknown parameter, division by zero, a
+    power too large, a result too large or without a real value."""
+    if isinstance(expr, bool) or expr is None:
+        raise ValueError(f"{json.dumps(expr)} is not a number (expected a number or an arithmetic expression)")
     if isinstance(expr, (int, float)):
-        return float(expr)
+        try:
+            value = float(expr)
+        except OverflowError:
+            raise ValueError("the number is too large") from None
+        if not math.isfinite(value):
+            raise ValueError(f"{expr!r} is not a finite number")
+        return value
     if not isinstance(expr, str):
-        raise ValueError(f"expected a number or an expression, got {expr!r}")
+        kind = {list: "a list", tuple: "a list", dict: "an object"}.get(type(expr), type(expr).__name__)
+        raise ValueError(f"expected a number or an arithmetic expression, got {kind}")
+    if len(expr) > limits.expression_chars:
+        raise ValueError(f"the expression {_short(expr)} is too long: an expression has at most "
+                         f"{limits.expression_chars} characters, this one has {len(expr)}")
+    if not expr.strip():
+        raise ValueError(f"{expr!r} is empty (expected a number or an arithmetic expression)")
+    try:
+        with warnings.catch_warnings():  # e.g. "invalid decimal literal" for "1e": refused below, not warned
+            warnings.simplefilter("ignore")
+            tree = ast.parse(expr.strip(), mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
+        raise ValueError(f"{expr!r} cannot be read as arithmetic ({ARITHMETIC})") from None
+    nodes, depth = _tree_size(tree)
+    if nodes > limits.expression_nodes:
+        raise ValueError(f"{expr!r} is too complex: {nodes} parts, at most {limits.expression_nodes}")
+    if depth > limits.expression_depth:
+        raise ValueError(f"{expr!r} is nested {depth} deep, at most {limits.expression_depth}")
     names = dict(parameters)
-    names.setdefault("pi", float(np.pi))
+    names.setdefault("pi", math.pi)
+
+    class _Refused(Exception):
+        pass
+
+    def fail(why: str):
+        raise _Refused(f"cannot evaluate {expr!r}: {why}")
+
+    def checked(x) -> float:
+        if isinstance(x, complex):
+            fail("it has no real value (a negative number to a fractional power)")
+        if not math.isfinite(x):
+            fail("the result is too large")
+        return x
 
     def ev(node: ast.AST) -> float:
         if isinstance(node, ast.Expression):
             return ev(node.body)
-        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
-            return float(node.value)
+        if isinstance(node, ast.Constant):
+            v = node.value
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                part = ast.get_source_segment(expr.strip(), node) or repr(v)
+                if part == expr.strip():
+                    raise _Refused(f"{expr!r} is not a number")
+                raise _Refused(f"{expr!r}: {part!r} is not a number")
+            try:
+                return checked(float(v))
+            except OverflowError:
+                fail("the result is too large")
         if isinstance(node, ast.Name):
             if node.id not in names:
-                raise ValueError(f"unknown parameter {node.id!r} in {expr!r} (known: {sorted(names)})")
+                raise _Refused(f"unknown parameter {node.id!r} in {expr!r} "
+                               f"(parameters: {', '.join(sorted(names))})")
             return float(names[node.id])
         if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
-            return _OPS[type(node.op)](ev(node.left), ev(node.right))
+            a, b = ev(node.left), ev(node.right)
+            if isinstance(node.op, ast.Pow) and abs(b) > limits.exponent:
+                fail(f"it raises to the power {b:g} (at most {limits.exponent:g})")
+            try:
+                return checked(_OPS[type(node.op)](a, b))
+            except ZeroDivisionError:
+                fail("it divides by zero")
+            except OverflowError:
+                fail("the result is too large")
         if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
-            return _OPS[type(node.op)](ev(node.operand))
-        raise ValueError(f"not a plain arithmetic expression: {expr!r}")
+            return checked(_OPS[type(node.op)](ev(node.operand)))
+        raise _Refused(f"{expr!r} is not plain arithmetic ({ARITHMETIC})")
 
     try:
-        tree = ast.parse(expr, mode="eval")
-    except SyntaxError as e:
-        raise ValueError(f"cannot parse expression {expr!r}") from e
+        return ev(tree)
+    except _Refused as e:
+        raise ValueError(str(e)) from None
+
+
+def _resolve(value: Any, parameters: dict[str, float], loc: tuple) -> Any:
+    """Numbers and expressions in (nested lists of) ``value`` evaluated;
+    a problem raises FieldError at its place."""
+    if isinstance(value, (list, tuple)):
+        return [_resolve(v, parameters, loc + (i,)) for i, v in enumerate(value)]
     try:
-        value = ev(tree)
-    except (ArithmeticError, TypeError) as e:
-        raise ValueError(f"cannot evaluate {expr!r}: {e}") from None
-    if not np.isfinite(value):
-        raise ValueError(f"{expr!r} is not a finite number")
-    return value
+        return evaluate(value, parameters)
+    except ValueError as e:
+        raise FieldError(loc, str(e)) from None
 
 
-def _resolve(value: Any, parameters: dict[str, float]) -> Any:
-    if isinstance(value, list):
-        return [_resolve(v, parameters) for v in value]
-    return evaluate(value, parameters)
+def _plain_relative(name: str) -> bool:
+    """A relative file name, or a relative path inside a folder: no absolute
+    path, drive, '..' or '.' or empty segment, backslash, colon, control
+    character; at most 255 characters."""
+    if not 0 < len(name) <= 255 or "\\" in name or ":" in name or name.startswith("/"):
+        return False
+    if any(unicodedata.category(c) == "Cc" for c in name):
+        return False
+    return all(seg not in ("", ".", "..") for seg in name.split("/"))
 
 
 # -------------------------------------------------------------------- models
@@ -94,9 +193,20 @@ class _Frozen(BaseModel):
 class LinkSpec(_Frozen):
     name: str
     type: str = Field(description="Link type code for the AIM's type column, e.g. 'P'.")
-    mesh: str | None = Field(default=None, description="Mesh file in static_meshes/, in the link frame.")
+    mesh: str | None = Field(default=None, description="Mesh file in the link frame: a file name (or a relative "
+                             "path) inside a trusted mesh folder such as static_meshes/; no absolute paths, no '..'.")
     color: tuple[int, int, int] = (180, 180, 190)
     end_effector: bool = Field(default=False, description="This link marks an end-effector (a tool).")
+
+    @field_validator("mesh")
+    @classmethod
+    def _relative_mesh(cls, v: str | None) -> str | None:
+        # Syntactic only, so the message is the same whether or not such a
+        # file exists (the app confines opening meshes to trusted folders).
+        if v is not None and not _plain_relative(v):
+            raise ValueError(f"mesh {_short(v, 80)} must be a file name relative to a trusted mesh folder "
+                             "(no absolute paths, no '..')")
+        return v
 
 
 class AxisSpec(_Frozen):
@@ -155,17 +265,23 @@ class JointSpec(_Frozen):
             raise ValueError("'home' is not a rigid transform (rotation part must be orthonormal, last row 0 0 0 1)")
         return self
 
-    @property
+    @cached_property
     def home_matrix(self) -> np.ndarray:
-        return np.array(self.home, dtype=float)
+        """Read-only (computed once per type)."""
+        m = np.array(self.home, dtype=float)
+        m.flags.writeable = False
+        return m
 
-    @property
+    @cached_property
     def twists(self) -> np.ndarray:
-        return np.stack([a.twist for a in self.axes])
+        """Read-only (computed once per type)."""
+        S = np.stack([a.twist for a in self.axes])
+        S.flags.writeable = False
+        return S
 
 
 class PortSpec(_Frozen):
-    number: int = Field(ge=1)
+    number: int = Field(ge=1, le=limits.port_number)
     link: str
     T_link_port: tuple[tuple[float, float, float, float], ...]
     gender: Gender = "genderless"
@@ -188,10 +304,10 @@ class ModuleType(_Frozen):
     name: str
     description: str = ""
     role: Literal["module", "accessory", "tool"] = "module"
-    parameters: dict[str, float] = Field(default_factory=dict)
-    links: tuple[LinkSpec, ...] = Field(min_length=1)
-    joints: tuple[JointSpec, ...] = ()
-    ports: tuple[PortSpec, ...] = Field(min_length=1)
+    parameters: dict[str, float] = Field(default_factory=dict, max_length=limits.parameters_per_type)
+    links: tuple[LinkSpec, ...] = Field(min_length=1, max_length=limits.links_per_type)
+    joints: tuple[JointSpec, ...] = Field(default=(), max_length=limits.links_per_type)
+    ports: tuple[PortSpec, ...] = Field(min_length=1, max_length=limits.ports_per_type)
     twists: tuple[int, ...] = (0, 1, 2, 3)
 
     @model_validator(mode="before")
@@ -201,32 +317,35 @@ class ModuleType(_Frozen):
         if not isinstance(data, dict):
             return data
         params = data.get("parameters") or {}
-        if not isinstance(params, dict):
-            return data
-        params = {k: evaluate(v, {}) for k, v in params.items()}
+        if not isinstance(params, dict) or len(params) > limits.parameters_per_type:
+            return data  # pydantic names the problem
+        params = {k: _resolve(v, {}, ("parameters", k)) for k, v in params.items()}
         data = dict(data)
+        data["parameters"] = params
         joints = []
-        for j in data.get("joints") or []:
+        for ji, j in enumerate(_items(data.get("joints")) or []):
             if isinstance(j, dict):
                 j = dict(j)
                 if "home" in j:
-                    j["home"] = _resolve(j["home"], params)
+                    j["home"] = _resolve(j["home"], params, ("joints", ji, "home"))
                 axes = []
-                for a in j.get("axes") or []:
+                for ai, a in enumerate(_items(j.get("axes")) or []):
                     if isinstance(a, dict):
-                        a = {k: (_resolve(v, params) if k in ("w", "q", "v", "limits") and v is not None else v) for k, v in a.items()}
+                        a = {k: (_resolve(v, params, ("joints", ji, "axes", ai, k))
+                                 if k in ("w", "q", "v", "limits") and v is not None else v) for k, v in a.items()}
                     axes.append(a)
-                j["axes"] = axes
+                if _items(j.get("axes")) is not None:
+                    j["axes"] = axes
             joints.append(j)
-        if "joints" in data:
+        if _items(data.get("joints")) is not None:
             data["joints"] = joints
         ports = []
-        for p in data.get("ports") or []:
+        for pi, p in enumerate(_items(data.get("ports")) or []):
             if isinstance(p, dict) and "T_link_port" in p:
                 p = dict(p)
-                p["T_link_port"] = _resolve(p["T_link_port"], params)
+                p["T_link_port"] = _resolve(p["T_link_port"], params, ("ports", pi, "T_link_port"))
             ports.append(p)
-        if "ports" in data:
+        if _items(data.get("ports")) is not None:
             data["ports"] = ports
         return data
 
@@ -284,7 +403,11 @@ class ModuleType(_Frozen):
         return tuple(p.number for p in self.ports)
 
     def link_index(self, name: str) -> int:
-        return [l.name for l in self.links].index(name)
+        return self._link_indices[name]
+
+    @cached_property
+    def _link_indices(self) -> dict[str, int]:
+        return {l.name: i for i, l in enumerate(self.links)}
 
     @cached_property
     def n_axes(self) -> int:
@@ -302,7 +425,7 @@ class CatalogFile(_Frozen):
     format: Literal["modular-designer/catalog"] = "modular-designer/catalog"
     version: Literal[1] = 1
     mates: tuple[tuple[Gender, Gender], ...] = DEFAULT_MATES
-    types: tuple[ModuleType, ...]
+    types: tuple[ModuleType, ...] = Field(max_length=limits.catalog_types)
 
 
 class Catalog:
@@ -342,12 +465,33 @@ class Catalog:
         out.mates = self.mates
         return out
 
-def _format_validation_error(source: str, err: pydantic.ValidationError) -> str:
-    lines = [f"{source}: invalid catalog data"]
+def _items(v: Any) -> list | None:
+    """The items of a list field whose expressions are to be resolved, or
+    None: other types, and lists longer than any per-type limit, are left
+    as they are for pydantic to refuse."""
+    return v if isinstance(v, list) and len(v) <= limits.ports_per_type else None
+
+
+def validation_lines(err: pydantic.ValidationError, prefix: tuple = ()) -> list[str]:
+    """One ``at <field>: <what is wrong>`` line per problem, in a user's
+    terms: a FieldError's own place is added to pydantic's, and pydantic's
+    "Value error, " prefix is dropped."""
+    lines = []
     for e in err.errors():
-        loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
-        lines.append(f"  at {loc}: {e['msg']}")
-    return "\n".join(lines)
+        loc = prefix + tuple(e["loc"])
+        msg = e["msg"]
+        cause = (e.get("ctx") or {}).get("error")
+        if isinstance(cause, FieldError):
+            loc, msg = loc + cause.loc, cause.message
+        elif e["type"] == "value_error" and msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        where = ".".join(str(x) for x in loc if x != "") or "(top level)"
+        lines.append(f"  at {where}: {msg}")
+    return lines
+
+
+def _format_validation_error(source: str, err: pydantic.ValidationError) -> str:
+    return "\n".join([f"{source}: invalid catalog data", *validation_lines(err)])
 
 
 def parse_module_type(data: Any, source: str = "<data>") -> ModuleType:
@@ -363,18 +507,18 @@ def load_catalog_file(path: str | Path, base: Catalog | None = None) -> Catalog:
     """Load a user's catalog file (one module type, or a catalog of several).
 
     Types in the file are added to ``base`` (default: the built-in catalog);
-    a type with a built-in's name replaces it. A malformed file raises
-    CatalogError naming the file, the field and the reason.
+    a type with a built-in's name replaces it. A malformed file (or one
+    beyond the limits of docs/limits.md) raises CatalogError naming the
+    file, the field and the reason.
     """
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except OSError as e:
-        raise CatalogError(f"{path}: cannot read: {e.strerror}") from None
-    except json.JSONDecodeError as e:
-        raise CatalogError(f"{path}: not JSON: {e.msg} at line {e.lineno} column {e.colno}") from None
+    data = parse_json(read_text(path, str(path), CatalogError), str(path), CatalogError, not_json="not JSON")
     base = base if base is not None else builtin_catalog()
     if isinstance(data, dict) and "types" in data:
+        types = data["types"]
+        if isinstance(types, list) and len(types) > limits.catalog_types:
+            raise CatalogError(f"{path}: at types: a catalog file holds at most {limits.catalog_types} module types, "
+                               f"this file has {len(types)}")
         try:
             cf = CatalogFile.model_validate(data)
         except pydantic.ValidationError as e:
