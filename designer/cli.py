@@ -78,7 +78,18 @@ def cmd_import_aim(a) -> int:
     if data.get("format") != "modular-designer/aim":
         raise FileFormatError(f"{source}: at format: expected 'modular-designer/aim' (an AIM JSON file), "
                               f"got {data.get('format')!r}")
-    d = design_from_aim_data(data, source, module_type=a.module_type, catalog=cat)
+    named = a.module_type is not None  # a type the user asked for is used, or the import is refused
+    module_type = a.module_type or "robmat"
+    d = design_from_aim_data(data, source, module_type=module_type, catalog=cat, strict_module_type=named)
+    if named and data.get("design") is not None:
+        print(f"note: --module-type {module_type} is not used: {source} has a design section, which gives the "
+              "module types", file=sys.stderr)
+    elif named:
+        other = [f"{m.id} ({m.type})" for m in d.modules if m.type != module_type]
+        if other:
+            print(f"note: --module-type {module_type} cannot form every module of {source}; of other types: "
+                  f"{', '.join(other[:10])}{f' and {len(other) - 10} more' if len(other) > 10 else ''}",
+                  file=sys.stderr)
     Path(a.output).write_text(dumps(design_document(d)))
     print(f"wrote {a.output}: {len(d.modules)} modules, {len(d.connections)} connections")
     return 0
@@ -243,7 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("import-aim", cmd_import_aim, "rebuild a design from an AIM JSON file (bare or full)", file=False)
     sp.add_argument("aim", metavar="AIM.json")
     sp.add_argument("-o", "--output", required=True, metavar="DESIGN.json")
-    sp.add_argument("--module-type", default="robmat", help="catalog type for a bare AIM's modules (default robmat)")
+    sp.add_argument("--module-type", default=None, metavar="NAME",
+                    help="catalog type for a bare AIM's modules; refused if it can form none of them (default: "
+                         "robmat where it fits, other types elsewhere)")
     add("metrics", cmd_metrics, "graph-complexity metrics as one JSON object")
     add("validate", cmd_validate, "check a file; exit 0 if it holds a valid design")
     sp = add("fk", cmd_fk, "forward kinematics: every link's pose T_world_link as JSON")
