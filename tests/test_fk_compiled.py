@@ -321,7 +321,7 @@ model.fk(np.zeros(6))
 from designer.core._jacobian import space_jacobian
 space_jacobian(model, np.zeros(6), 3)
 t2 = time.perf_counter()
-print(json.dumps({"hits": sum(K.fk.stats.cache_hits.values()) + sum(K.space_screws.stats.cache_hits.values()),
+print(json.dumps({"hits": sum(K.walk.stats.cache_hits.values()),
                   "first_fk_s": t2 - t1, "cache_dir": K.CACHE_DIR}))
 """
 
@@ -338,4 +338,4 @@ def test_kernels_are_cached_between_processes(tmp_path):
     assert cold["hits"] == 0 and cold["cache_dir"] is None
     assert list(tmp_path.rglob("*.nbi")), "numba wrote no cache index"
     warm = run()
-    assert warm["hits"] == 2
+    assert warm["hits"] == 1  # one kernel, one signature: FK and Jacobian

@@ -1,13 +1,13 @@
-"""The compiled hot loops of the kinematics (numba): FK and space-Jacobian screws.
+"""The compiled hot loop of the kinematics (numba): FK and space-Jacobian screws.
 
-This module is the one implementation of forward kinematics; ``KinematicModel.fk``
-and ``designer.core._jacobian`` check shapes and call it. It is imported on
-first use (``designer.core`` itself does not import numba), and each kernel
-is compiled on its first call: ``cache=True`` stores the machine code, so
-later processes load it instead of compiling (see bench/README.md for the
-costs).
+This module is the one implementation of forward kinematics: ``walk``, which
+``KinematicModel.fk`` and ``designer.core._jacobian.space_jacobian`` call
+after checking shapes. It is imported on first use (``designer.core`` itself
+does not import numba), and the kernel is compiled on its first call:
+``cache=True`` stores the machine code, so later processes load it instead
+of compiling (bench/README.md gives the costs).
 
-The program a kernel runs is built once per compiled model
+The program the kernel runs is built once per compiled model
 (``KinematicModel._program``). Link ``i`` (topological order, parent before
 child) has the relative transform
 
@@ -21,9 +21,9 @@ transforms stored as their top 3x4 rows, row-major (12 numbers).
 Where numba caches: beside this file (``__pycache__``) when that folder is
 writable (numba's default), else, when ``NUMBA_CACHE_DIR`` is not set, in
 ``$XDG_CACHE_HOME/modular-designer/numba`` (``~/.cache/...``), else in a
-per-user folder under the temp dir; with none writable the kernels are
-compiled in every process (a warning says so). Only these kernels are
-redirected: numba's setting is restored once they are declared.
+per-user folder under the temp dir; with none writable the kernel is
+compiled in every process (a warning says so). Only this module's kernels
+are redirected: numba's setting is restored once they are declared.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ import numba
 import numpy as np
 from numba.core import config as _numba_config
 
-__all__ = ["CACHE_DIR", "fk", "sincos", "space_screws"]
+__all__ = ["CACHE_DIR", "sincos", "walk"]
 
 
 def _writable(folder: Path) -> bool:
@@ -219,29 +219,23 @@ def _store(P, i, t):
 
 
 @_njit
-def fk(Q, parent, A0, lo, axis, kind, pitch, A, out):
-    """World poses of all links into out (B, n, 4, 4) for Q (B, n_axes)."""
-    none = np.empty((6, 0))
+def walk(Q, links, store, parent, A0, lo, axis, kind, pitch, A, P, J):
+    """The one walk, for every configuration b (rows of Q, (B, n_axes)) and
+    every link i in ``links`` (parents before children): the link's world
+    pose from its parent's in P[b] (P (B, n, 4, 4)), stored to P[b, i] if
+    ``store``; and if J (B, 6, n_axes or 0) has columns, the world screws
+    (w, v) of the link's axes into their columns of J[b].
+
+    FK: every link, store, J without columns. Space Jacobian of a link: the
+    links on its path that carry axes, P = their poses (fk), no store."""
     cq = np.empty(Q.shape[1])
     sq = np.empty(Q.shape[1])
     for b in range(Q.shape[0]):
         q = Q[b]
-        P = out[b]
+        Pb = P[b]
+        Jb = J[b]
         _sincos(q, cq, sq)
-        for i in range(parent.shape[0]):
-            _store(P, i, _walk(_start(P, parent, A0, i), q, cq, sq, lo[i], lo[i + 1], axis, kind, pitch, A, none))
-
-
-@_njit
-def space_screws(Q, poses, path, parent, A0, lo, axis, kind, pitch, A, J):
-    """World screws (w, v) of the axes of the links in ``path`` into the
-    columns of J (B, 6, n_axes), walking each such link from its parent's
-    world pose in ``poses`` (B, n, 4, 4). Other columns are left as they are."""
-    cq = np.empty(Q.shape[1])
-    sq = np.empty(Q.shape[1])
-    for b in range(Q.shape[0]):
-        q = Q[b]
-        P = poses[b]
-        _sincos(q, cq, sq)
-        for i in path:
-            _walk(_start(P, parent, A0, i), q, cq, sq, lo[i], lo[i + 1], axis, kind, pitch, A, J[b])
+        for i in links:
+            t = _walk(_start(Pb, parent, A0, i), q, cq, sq, lo[i], lo[i + 1], axis, kind, pitch, A, Jb)
+            if store:
+                _store(Pb, i, t)

@@ -27,11 +27,13 @@ origin*, **not** the velocity of the link origin. Use
 (``T^-1 Tdot = [V_b]``, ``V_b = Ad(T^-1) V_s``).
 
 The walk itself (world screws of the axes on the path) is the compiled
-kernel ``designer.core._fk_kernels.space_screws``, the same per-link walk as
-FK; the rest is numpy. Pure: no state, inputs are not modified.
+kernel ``designer.core._fk_kernels.walk``, the same walk as FK, over the
+links of the path from their parents' poses; the rest is numpy. Pure: no state, inputs are not modified.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -94,13 +96,13 @@ def space_jacobian(model, q: np.ndarray, link: int, poses: np.ndarray | None = N
     poses = model.fk(q) if poses is None else np.asarray(poses, dtype=np.float64)
     if poses.shape != shape:
         raise ShapeError(f"poses must be fk(q), of shape {shape}, got shape {poses.shape}")
-    B = int(np.prod(batch))
+    B = math.prod(batch)
     prog = model._program
     path = np.array([j for j in tree_path(model, link) if prog.lo[j + 1] > prog.lo[j]], dtype=np.int64)
     J = np.zeros((B, 6, model.n_axes))
     if path.size:
-        _kernels().space_screws(np.ascontiguousarray(q.reshape(B, model.n_axes)),
-                                np.ascontiguousarray(poses.reshape((B,) + shape[-3:])), path, *prog, J)
+        _kernels().walk(np.ascontiguousarray(q.reshape(B, model.n_axes)), path, False, *prog,
+                        np.ascontiguousarray(poses.reshape((B,) + shape[-3:])), J)
     return J.reshape(batch + (6, model.n_axes))
 
 

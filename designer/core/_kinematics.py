@@ -19,6 +19,7 @@ constraints (chords) that the joint values must satisfy.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from functools import cached_property
@@ -35,13 +36,19 @@ from ._tolerance import tol
 K_MAX = 3  # most axes any internal joint has (spherical)
 
 
+_KERNELS = None
+
+
 def _kernels():
     """designer.core._fk_kernels, imported on first use (it imports numba,
-    a quarter of a second, which ``designer --version`` and the commands
-    without FK need not pay)."""
-    from . import _fk_kernels
+    a tenth of a second, and numba's first call sets up its compiler, a
+    third: ``designer --version`` and the commands without FK need not pay)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from . import _fk_kernels
 
-    return _fk_kernels
+        _KERNELS = _fk_kernels
+    return _KERNELS
 
 
 class ShapeError(ValueError, AssertionError):
@@ -83,7 +90,7 @@ def _screw_frames(S: np.ndarray):
 
 
 class Program(NamedTuple):
-    """A model's FK as the kernels run it (designer.core._fk_kernels): link
+    """A model's FK as the kernel runs it (designer.core._fk_kernels): link
     i's relative transform is A0[i] @ J(q[axis[o]]) @ A[o] @ ... over its ops
     o = lo[i] .. lo[i+1]-1; fixed factors are 3x4 rows, row-major (12)."""
 
@@ -163,16 +170,20 @@ class KinematicModel:
         """T_world_link for every link: q (..., n_axes) -> (..., n_links, 4, 4).
 
         A pure function of q: one compiled walk down the tree per
-        configuration (designer.core._fk_kernels.fk), the same code for one
+        configuration (designer.core._fk_kernels.walk), the same code for one
         configuration and for a batch. float32 and integer q are converted
         to float64; the result is float64."""
         q = joint_array(q, self.n_axes)
         batch = q.shape[:-1]
-        B = int(np.prod(batch))
+        B = math.prod(batch)
         Q = np.ascontiguousarray(q.reshape(B, self.n_axes))
         out = np.empty((B, self.n_links, 4, 4))
-        _kernels().fk(Q, *self._program, out)
+        _kernels().walk(Q, self._every_link, True, *self._program, out, np.empty((B, 6, 0)))
         return out.reshape(batch + (self.n_links, 4, 4))
+
+    @cached_property
+    def _every_link(self) -> np.ndarray:
+        return np.arange(self.n_links, dtype=np.int64)
 
     def closure_residual(self, poses: np.ndarray, chords=None) -> np.ndarray:
         """Stacked 6-vectors (rotation vector, translation) of loop errors."""
