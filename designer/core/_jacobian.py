@@ -98,7 +98,7 @@ def space_jacobian(model, q: np.ndarray, link: int, poses: np.ndarray | None = N
         raise ShapeError(f"poses must be fk(q), of shape {shape}, got shape {poses.shape}")
     B = math.prod(batch)
     prog = model._program
-    path = np.array([j for j in tree_path(model, link) if prog.lo[j + 1] > prog.lo[j]], dtype=np.int64)
+    path = model._axis_path(link)
     J = np.zeros((B, 6, model.n_axes))
     if path.size:
         _kernels().walk(np.ascontiguousarray(q.reshape(B, model.n_axes)), path, False, *prog,

@@ -185,6 +185,21 @@ class KinematicModel:
     def _every_link(self) -> np.ndarray:
         return np.arange(self.n_links, dtype=np.int64)
 
+    def _axis_path(self, link: int) -> np.ndarray:
+        """The links on the root-to-``link`` tree path that carry joint axes,
+        root first (int64): what the space Jacobian walks. Kept per link."""
+        paths = self.__dict__.setdefault("_axis_paths", {})
+        path = paths.get(link)
+        if path is None:
+            parent, lo = self.parent.tolist(), self._program.lo.tolist()
+            out, i = [], link
+            while i >= 0:
+                if lo[i + 1] > lo[i]:
+                    out.append(i)
+                i = parent[i]
+            path = paths[link] = np.array(out[::-1], dtype=np.int64)
+        return path
+
     def closure_residual(self, poses: np.ndarray, chords=None) -> np.ndarray:
         """Stacked 6-vectors (rotation vector, translation) of loop errors."""
         res = []
