@@ -30,13 +30,15 @@ def fig4_chain(pairs: int) -> Design:
 
     Interpretation: the pair is two RobMAT modules docked end to end (port 4
     to port 4, as the paper's J2); consecutive pairs are joined base to base
-    (port 1 to port 1), the only difference between the sets.
+    (port 1 to port 1), the only difference between the sets, with connector
+    twist 2: with twist 0 there the chain folds back on itself, and at home
+    pose the third pair sits inside the first (50 mm deep).
     """
     d = Design().place("robmat", module_id="m1")
     d = d.attach("robmat", 4, ("m1", 4), module_id="m2")
     for k in range(1, pairs):
         a, b = f"m{2 * k + 1}", f"m{2 * k + 2}"
-        d = d.attach("robmat", 1, (f"m{2 * k}", 1), module_id=a)
+        d = d.attach("robmat", 1, (f"m{2 * k}", 1), module_id=a, twist=2)
         d = d.attach("robmat", 4, (a, 4), module_id=b)
     return d
 
@@ -77,12 +79,14 @@ EXAMPLES = {
     "fig4_four_chain": (
         lambda: fig4_chain(2),
         "Paper Fig. 4: four-module chain, two copies of the pair.",
-        "Pairs joined base to base at port 1, our reading of 'the only difference is the connection between each set'.",
+        "Pairs joined base to base at port 1 (twist 2), our reading of 'the only difference is the connection between "
+        "each set'. With twist 0 on those connectors the chain folds back on itself (the six-module chain then "
+        "interpenetrates at home pose).",
     ),
     "fig4_six_chain": (
         lambda: fig4_chain(3),
         "Paper Fig. 4: six-module chain, three copies of the pair.",
-        "Pairs joined base to base at port 1.",
+        "Pairs joined base to base at port 1 (twist 2; with twist 0 the third pair sits inside the first at home pose).",
     ),
     "fig5_platforms": (
         fig5_platforms,

@@ -42,6 +42,7 @@ from .core import (
     metrics,
     model_of,
 )
+from .core._edits import attach_checked, connect_checked
 from .core._errors import FileFormatError
 from .core._meshes import MeshLibrary, default_mesh_library
 
@@ -213,14 +214,17 @@ class Session:
         return self.apply(lambda d: d.place(type_name, **kw), f"place {type_name}")
 
     def attach(self, type_name: str, port: int, to, *, twist: int = 0, module_id: str | None = None) -> Design:
-        """Attach a new module; the new module is ``design.modules[-1]``."""
+        """Attach a new module; the new module is ``design.modules[-1]``.
+        Refused (CollisionError) if it would interpenetrate anything."""
         to = PortRef.of(to)
-        return self.apply(lambda d: d.attach(type_name, port, to, twist=twist, module_id=module_id),
+        return self.apply(lambda d: attach_checked(d, type_name, port, to, twist=twist, module_id=module_id,
+                                                   meshes=self.meshes),
                           f"attach {type_name} port {port} to {to}")
 
     def connect(self, a, b, *, twist: int = 0) -> Design:
+        """Connect two free ports (refused if closing it makes links interpenetrate)."""
         a, b = PortRef.of(a), PortRef.of(b)
-        return self.apply(lambda d: d.connect(a, b, twist=twist), f"connect {a} to {b}")
+        return self.apply(lambda d: connect_checked(d, a, b, twist=twist, meshes=self.meshes), f"connect {a} to {b}")
 
     def removal_plan(self, module_id: str) -> list[str]:
         return self._design.removal_plan(module_id)

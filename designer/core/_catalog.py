@@ -27,6 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from . import _se3
 from ._errors import CatalogError
 from ._limits import limits, parse_json, read_text
+from ._shapes import Collision
 
 Gender = Literal["male", "female", "genderless"]
 JointType = Literal["s", "r", "p"]
@@ -190,6 +191,18 @@ class _Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
 
+def inertia_matrix(v) -> np.ndarray:
+    ixx, iyy, izz, ixy, ixz, iyz = (float(x) for x in v)
+    return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+class Payload(_Frozen):
+    """A point mass a link carries (e.g. what a tool holds), in the link frame."""
+
+    mass: float = Field(ge=0, description="kg")
+    com: tuple[float, float, float] = Field(default=(0.0, 0.0, 0.0), description="where it sits in the link frame (m)")
+
+
 class LinkSpec(_Frozen):
     name: str
     type: str = Field(description="Link type code for the AIM's type column, e.g. 'P'.")
@@ -197,6 +210,37 @@ class LinkSpec(_Frozen):
                              "path) inside a trusted mesh folder such as static_meshes/; no absolute paths, no '..'.")
     color: tuple[int, int, int] = (180, 180, 190)
     end_effector: bool = Field(default=False, description="This link marks an end-effector (a tool).")
+    collision: Collision | None = Field(
+        default=None, description="Collision shapes in the link frame (box, sphere, cylinder, capsule), or 'mesh' "
+        "for the convex hull of the link's mesh. Without it the link is not collision-checked.")
+    mass: float | None = Field(default=None, ge=0, description="Mass of the link (kg).")
+    com: tuple[float, float, float] = Field(default=(0.0, 0.0, 0.0), description="Centre of mass in the link frame (m).")
+    inertia: tuple[float, float, float, float, float, float] | None = Field(
+        default=None, description="Inertia about the centre of mass, link-frame axes (kg m^2): ixx, iyy, izz, ixy, ixz, iyz.")
+    payload: Payload | None = Field(default=None, description="A load the link carries (a tool's work piece).")
+
+    @field_validator("inertia")
+    @classmethod
+    def _inertia(cls, v):
+        if v is None:
+            return v
+        I = inertia_matrix(v)
+        ev = np.linalg.eigvalsh(I)
+        if not np.all(np.isfinite(I)) or ev.min() < -1e-12 or any(ev[i] > ev[(i + 1) % 3] + ev[(i + 2) % 3] + 1e-12
+                                                                  for i in range(3)):
+            raise ValueError("the inertia is not physical (it must be positive semi-definite and its principal "
+                             "moments must satisfy the triangle inequality)")
+        return v
+
+    @model_validator(mode="after")
+    def _inertia_needs_mass(self) -> "LinkSpec":
+        if self.inertia is not None and self.mass is None:
+            raise ValueError("an inertia needs the link's mass")
+        return self
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        return inertia_matrix(self.inertia) if self.inertia is not None else np.zeros((3, 3))
 
     @field_validator("mesh")
     @classmethod
@@ -220,6 +264,8 @@ class AxisSpec(_Frozen):
     q: tuple[float, float, float] | None = None
     v: tuple[float, float, float] | None = None
     limits: tuple[float, float] = (-np.pi, np.pi)
+    effort: float | None = Field(default=None, gt=0, description="Torque the axis can hold (N m; N for prismatic).")
+    velocity: float | None = Field(default=None, gt=0, description="Top speed (rad/s; m/s for prismatic).")
 
     @model_validator(mode="after")
     def _one_of(self) -> "AxisSpec":
@@ -332,13 +378,37 @@ class ModuleType(_Frozen):
                 for ai, a in enumerate(_items(j.get("axes")) or []):
                     if isinstance(a, dict):
                         a = {k: (_resolve(v, params, ("joints", ji, "axes", ai, k))
-                                 if k in ("w", "q", "v", "limits") and v is not None else v) for k, v in a.items()}
+                                 if k in ("w", "q", "v", "limits", "effort", "velocity") and v is not None else v)
+                             for k, v in a.items()}
                     axes.append(a)
                 if _items(j.get("axes")) is not None:
                     j["axes"] = axes
             joints.append(j)
         if _items(data.get("joints")) is not None:
             data["joints"] = joints
+        links = []
+        for li, link in enumerate(_items(data.get("links")) or []):
+            if isinstance(link, dict):
+                link = dict(link)
+                for k in ("mass", "com", "inertia"):
+                    if link.get(k) is not None:
+                        link[k] = _resolve(link[k], params, ("links", li, k))
+                if isinstance(link.get("payload"), dict):
+                    link["payload"] = {k: (_resolve(v, params, ("links", li, "payload", k)) if k in ("mass", "com") else v)
+                                       for k, v in link["payload"].items()}
+                shapes = _items(link.get("collision"))
+                if shapes is not None:
+                    out = []
+                    for si, sh in enumerate(shapes):
+                        if isinstance(sh, dict):
+                            sh = {k: (_resolve(v, params, ("links", li, "collision", si, k))
+                                      if k in ("size", "radius", "length", "center", "T_link_shape") and v is not None
+                                      else v) for k, v in sh.items()}
+                        out.append(sh)
+                    link["collision"] = out
+            links.append(link)
+        if _items(data.get("links")) is not None:
+            data["links"] = links
         ports = []
         for pi, p in enumerate(_items(data.get("ports")) or []):
             if isinstance(p, dict) and "T_link_port" in p:
@@ -412,6 +482,20 @@ class ModuleType(_Frozen):
     @cached_property
     def n_axes(self) -> int:
         return sum(len(j.axes) for j in self.joints)
+
+    @property
+    def collision_checked(self) -> bool:
+        """Whether the type gives collision shapes (a type without them is not checked)."""
+        return any(l.collision is not None for l in self.links)
+
+    @property
+    def has_mass(self) -> bool:
+        return all(l.mass is not None for l in self.links)
+
+    @cached_property
+    def axis_efforts(self) -> np.ndarray:
+        """Each axis' torque limit (NaN where the type gives none)."""
+        return np.array([np.nan if a.effort is None else a.effort for j in self.joints for a in j.axes], dtype=float)
 
     @cached_property
     def axis_limits(self) -> np.ndarray:

@@ -13,30 +13,26 @@ a design can neither read nor probe files elsewhere on the server.
 from __future__ import annotations
 
 import os
-import re
 import threading
 from dataclasses import dataclass
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
 
+from ._catalog import _plain_relative
 from ._errors import CatalogError
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf")
 MAX_MESH_BYTES = 64 * 1024 * 1024
-_BAD_CHARS = re.compile(r"[\x00-\x1f\x7f\\:]")
 
 
 def mesh_name_problem(name: str) -> str | None:
     """Why ``name`` cannot be a mesh name (a relative path inside a mesh
-    folder), or None when its form is fine."""
-    if not isinstance(name, str) or not name:
-        return "a mesh name must be a non-empty file name"
-    if len(name) > 255 or _BAD_CHARS.search(name) or name.startswith("/") or "//" in name:
-        return f"mesh {name!r} must be a file name relative to a trusted mesh folder (no absolute paths, no '..')"
-    parts = PurePosixPath(name).parts
-    if any(p in ("..", ".") for p in parts) or name.endswith("/"):
+    folder), or None when its form is fine. The form is the catalog's own
+    rule (``LinkSpec.mesh``); names that reach here by other ways (a
+    program's own MeshLibrary call) get the same check."""
+    if not isinstance(name, str) or not _plain_relative(name):
         return f"mesh {name!r} must be a file name relative to a trusted mesh folder (no absolute paths, no '..')"
     if not name.lower().endswith(MESH_SUFFIXES):
         return f"mesh {name!r} is not a mesh file (expected one of {', '.join(MESH_SUFFIXES)})"

@@ -15,12 +15,16 @@ class Tolerance:
         zero: generic "is this a zero" threshold for unit-less comparisons.
         closure: residual (norm of the 6-vector [angle rad, distance m]) that a
             numerically solved loop closure must reach to count as closed.
+        contact: metres; two links interpenetrating by at most this much
+            touch, they do not collide (docked faces rest at 0; fcl's
+            penetration depth on touching boxes is 0 to about 1e-9).
     """
 
     position: float = 1e-6
     angle: float = 1e-6
     zero: float = 1e-9
     closure: float = 1e-7
+    contact: float = 1e-4
 
 
 tol = Tolerance()

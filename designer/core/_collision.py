@@ -1,0 +1,279 @@
+"""Collisions between the links of a design (python-fcl).
+
+Rules (docs/physics.md):
+
+- Every pair of links is checked except the two links joined directly by
+  an internal joint of one module (a wrist's base and end prisms touch
+  through the joint by construction).
+- Links docked at a port touch face to face. A contact counts as a
+  collision only when its penetration is deeper than ``tol.contact``
+  (0.1 mm), for every pair: docked faces at rest are within that, a joint
+  that drives one link into its neighbour is not.
+- A module type whose links give no collision shapes is not checked (its
+  links collide with nothing); the result says which types those are.
+
+The shapes are compiled once per structural edit into one broadphase
+structure (fcl's dynamic AABB tree) with each shape's fixed pose in its
+link; a query only updates the transforms of links that moved and asks fcl
+for the candidate pairs, so a slider move costs a few milliseconds at 64
+modules (``bench/bench_physics.py``). The narrow phase is fcl's (GJK/EPA on
+primitives and convex hulls); nothing here computes a contact itself.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Iterable
+
+import numpy as np
+
+from ._design import Design, LinkRef
+from ._errors import DesignerError
+from ._kinematics import model_of
+from ._tolerance import tol
+
+if TYPE_CHECKING:
+    from ._meshes import MeshLibrary
+
+
+def _fcl():
+    try:
+        import fcl
+    except ImportError as e:  # an optional dependency that fails only when used
+        raise DesignerError("collision checks need python-fcl (pip install python-fcl)") from e
+    return fcl
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Two links that interpenetrate, and how deep (metres)."""
+
+    a: LinkRef
+    b: LinkRef
+    depth_m: float
+
+    def describe(self, design: Design) -> str:
+        """``m1.base (L1) and m2.end (L4), 3.6 mm deep``."""
+        return f"{self.pair(design)}, {self.depth_m * 1000:.1f} mm deep"
+
+    def pair(self, design: Design) -> str:
+        return f"{link_name(design, self.a)} and {link_name(design, self.b)}"
+
+    def as_dict(self, design: Design) -> dict:
+        return {"a": link_dict(design, self.a), "b": link_dict(design, self.b),
+                "depth_mm": round(self.depth_m * 1000.0, 3)}
+
+
+def link_name(design: Design, ref: LinkRef) -> str:
+    t = design.type_of(ref.module)
+    return f"{ref.module}.{t.links[ref.index].name} ({design.layout.link_labels[ref]})"
+
+
+def link_dict(design: Design, ref: LinkRef) -> dict:
+    t = design.type_of(ref.module)
+    return {"module": ref.module, "link": t.links[ref.index].name, "label": design.layout.link_labels[ref]}
+
+
+def _geometry(fcl, shape):
+    from ._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+
+    if isinstance(shape, BoxShape):
+        return fcl.Box(*shape.size)
+    if isinstance(shape, SphereShape):
+        return fcl.Sphere(shape.radius)
+    if isinstance(shape, CylinderShape):
+        return fcl.Cylinder(shape.radius, shape.length)
+    if isinstance(shape, CapsuleShape):
+        return fcl.Capsule(shape.radius, shape.length)
+    raise TypeError(f"unknown collision shape {shape!r}")
+
+
+def _convex_hull(fcl, meshes: "MeshLibrary", name: str):
+    import trimesh
+
+    data = meshes.load(name)
+    hull = trimesh.Trimesh(data.vertices, data.faces, process=False).convex_hull
+    faces = np.column_stack([np.full(len(hull.faces), 3), hull.faces]).ravel()
+    return fcl.Convex(np.asarray(hull.vertices, dtype=float), len(hull.faces), faces)
+
+
+def link_shapes(design: Design, ref: LinkRef, fcl, meshes: "MeshLibrary") -> list[tuple[object, np.ndarray]] | None:
+    """(fcl geometry, T_link_shape) of one link, or None if its type gives none."""
+    t = design.type_of(ref.module)
+    spec = t.links[ref.index]
+    col = getattr(spec, "collision", None)
+    if col is None:
+        return None
+    if col == "mesh":
+        if not spec.mesh:
+            return None
+        return [(_convex_hull(fcl, meshes, spec.mesh), np.eye(4))]
+    return [(_geometry(fcl, s), s.matrix) for s in col]
+
+
+class CollisionModel:
+    """A design's collision shapes in one broadphase structure (structure only;
+    poses are given per query). Safe to share between threads."""
+
+    def __init__(self, design: Design, meshes: "MeshLibrary | None" = None):
+        from ._meshes import default_mesh_library
+
+        fcl = _fcl()
+        self._fcl = fcl
+        meshes = meshes or default_mesh_library()
+        model = model_of(design)
+        self.n_links = model.n_links
+        self.links = model.links
+        objects, owner_link, local = [], [], []
+        self._owner: dict[int, int] = {}  # id(geometry) -> object index
+        unchecked: set[str] = set()
+        self.checked = np.zeros(model.n_links, dtype=bool)
+        for i, ref in enumerate(model.links):
+            shapes = link_shapes(design, ref, fcl, meshes)
+            if shapes is None:
+                unchecked.add(design.module(ref.module).type)
+                continue
+            self.checked[i] = True
+            for geom, T in shapes:
+                obj = fcl.CollisionObject(geom, fcl.Transform())
+                self._owner[id(geom)] = len(objects)
+                objects.append(obj)
+                owner_link.append(i)
+                local.append(T)
+        self.unchecked_types = tuple(sorted(unchecked))
+        self._objects = objects
+        self._geoms = [o for o in objects]  # keep the python objects (and their geometries) alive
+        self._obj_link = np.asarray(owner_link, dtype=int)
+        self._local = np.asarray(local, dtype=float).reshape(-1, 4, 4)
+        # Pairs never checked: the two links of each internal joint.
+        index = model.index
+        excluded: set[tuple[int, int]] = set()
+        for m in design.modules:
+            t = design.catalog[m.type]
+            for j in t.joints:
+                a, b = index[LinkRef(m.id, t.link_index(j.parent))], index[LinkRef(m.id, t.link_index(j.child))]
+                excluded.add((min(a, b), max(a, b)))
+        docked: set[tuple[int, int]] = set()
+        for c in design.connections:
+            la = index[LinkRef(c.a.module, design.type_of(c.a.module).link_index(design.type_of(c.a.module).port(c.a.port).link))]
+            lb = index[LinkRef(c.b.module, design.type_of(c.b.module).link_index(design.type_of(c.b.module).port(c.b.port).link))]
+            docked.add((min(la, lb), max(la, lb)))
+        self.excluded = frozenset(excluded)
+        self.docked = frozenset(docked)
+        self._lock = threading.Lock()
+        self._last = np.full((model.n_links, 4, 4), np.nan)
+        self._manager = fcl.DynamicAABBTreeCollisionManager()
+        if objects:
+            self._manager.registerObjects(objects)
+            self._manager.setup()
+
+    # ------------------------------------------------------------ poses
+    def _set_poses(self, poses: np.ndarray) -> None:
+        poses = np.asarray(poses, dtype=float)
+        assert poses.shape == (self.n_links, 4, 4), f"expected ({self.n_links}, 4, 4) link poses, got {poses.shape}"
+        if not self._objects:
+            return
+        moved = ~np.all(np.abs(poses - self._last) <= 1e-12, axis=(1, 2))
+        if not moved.any():
+            return
+        which = np.flatnonzero(moved[self._obj_link])
+        world = poses[self._obj_link[which]] @ self._local[which]
+        fcl = self._fcl
+        for k, T in zip(which, world):
+            self._objects[k].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+        self._manager.update()
+        self._last = poses.copy()
+
+    def _pair(self, c) -> tuple[int, int] | None:
+        i = self._obj_link[self._owner[id(c.o1)]]
+        j = self._obj_link[self._owner[id(c.o2)]]
+        if i == j:
+            return None
+        p = (min(i, j), max(i, j))
+        return None if p in self.excluded else p
+
+    # ---------------------------------------------------------- queries
+    def contacts(self, poses: np.ndarray) -> list[Contact]:
+        """Link pairs that interpenetrate deeper than ``tol.contact`` at
+        ``poses`` (T_world_link per model link), deepest first."""
+        if not self._objects:
+            return []
+        fcl = self._fcl
+        deepest: dict[tuple[int, int], float] = {}
+        request = fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
+
+        def callback(o1, o2, _data):
+            result = fcl.CollisionResult()
+            if fcl.collide(o1, o2, request, result):
+                for c in result.contacts:
+                    p = self._pair(c)
+                    if p is not None and c.penetration_depth > deepest.get(p, -1.0):
+                        deepest[p] = float(c.penetration_depth)
+            return False
+
+        with self._lock:
+            self._set_poses(poses)
+            self._manager.collide(None, callback)
+        found = [Contact(self.links[i], self.links[j], d) for (i, j), d in deepest.items() if d > tol.contact]
+        return sorted(found, key=lambda c: (-c.depth_m, str(c.a), str(c.b)))
+
+    def min_clearance(self, poses: np.ndarray) -> tuple[float | None, tuple[LinkRef, LinkRef] | None]:
+        """The smallest distance (m) between checked links that are neither
+        excluded nor docked to each other (0 if some interpenetrate), and
+        which pair; (None, None) when there is no such pair."""
+        if not self._objects:
+            return None, None
+        fcl = self._fcl
+        best = [np.inf, None]
+        request = fcl.DistanceRequest()
+
+        def callback(o1, o2, _data):
+            result = fcl.DistanceResult()
+            d = fcl.distance(o1, o2, request, result)
+            i = self._obj_link[self._owner[id(result.o1)]]
+            j = self._obj_link[self._owner[id(result.o2)]]
+            p = (min(i, j), max(i, j))
+            if i != j and p not in self.excluded and p not in self.docked:
+                d = max(float(d), 0.0)
+                if d < best[0]:
+                    best[0], best[1] = d, p
+            return False, best[0]
+
+        with self._lock:
+            self._set_poses(poses)
+            self._manager.distance(None, callback)
+        if best[1] is None:
+            return None, None
+        i, j = best[1]
+        return best[0], (self.links[i], self.links[j])
+
+    def colliding_links(self, poses: np.ndarray) -> set[LinkRef]:
+        return {r for c in self.contacts(poses) for r in (c.a, c.b)}
+
+
+def collision_model_of(design: Design, meshes: "MeshLibrary | None" = None) -> CollisionModel:
+    """The compiled collision model of a design, cached on the design (its
+    structure only: a joint move keeps it)."""
+    key = "_collision_model"
+    m = design.__dict__.get(key)
+    if m is None or (meshes is not None and m[1] is not meshes):
+        m = (CollisionModel(design, meshes), meshes)
+        design.__dict__[key] = m
+    return m[0]
+
+
+def collisions(design: Design, q: np.ndarray | None = None, meshes: "MeshLibrary | None" = None) -> list[Contact]:
+    """Interpenetrating link pairs of ``design`` at ``q`` (default: its own values)."""
+    model = model_of(design)
+    q = design.q_vector() if q is None else np.asarray(q, dtype=float)
+    return collision_model_of(design, meshes).contacts(model.fk(q))
+
+
+def new_contacts(before: Iterable[Contact], after: Iterable[Contact]) -> list[Contact]:
+    """Contacts in ``after`` between links that did not collide in ``before``."""
+    old = {frozenset((c.a, c.b)) for c in before}
+    return [c for c in after if frozenset((c.a, c.b)) not in old]
+
+
+__all__ = ["CollisionModel", "Contact", "collision_model_of", "collisions", "link_dict", "link_name", "new_contacts"]

@@ -1,0 +1,159 @@
+"""Collisions: which pairs, docked faces, refused edits, and a cross-check of
+FCL's answers against mesh booleans computed without it (manifold3d)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from designer.core import Design, LinkRef, load, model_of
+from designer.core._collision import collision_model_of, collisions
+from designer.core._edits import CollisionError, attach_checked, connect_checked
+from designer.core._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+from designer.core._tolerance import tol
+from designer.examples import EXAMPLES, example_document, fig4_chain
+from designer.session import Session
+
+ROOT = Path(__file__).resolve().parent.parent
+IDENTITY_AT_1M = [[1, 0, 0, 1.0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+
+
+def folded_chain(modules: int) -> Design:
+    """The Fig. 4 chain with twist 0 on every connector (it folds back on itself)."""
+    d = Design().place("robmat", module_id="m1")
+    while len(d.modules) < modules:
+        n = len(d.modules)
+        last = d.modules[-1].id
+        d = d.attach("robmat", 4 if n % 2 else 1, (last, 4 if n % 2 else 1), module_id=f"m{n + 1}")
+    return d
+
+
+@pytest.mark.parametrize("name", sorted(EXAMPLES))
+def test_every_example_at_its_stored_pose_is_collision_free(name):
+    d = load(ROOT / "examples" / f"{name}.json")
+    cm = collision_model_of(d)
+    assert cm.unchecked_types == ()
+    assert collisions(d) == []  # docked neighbours touch face to face: not a collision
+    clearance, pair = cm.min_clearance(model_of(d).fk(d.q_vector()))
+    assert clearance is not None and clearance >= 0.0
+
+
+def test_docked_faces_touch_and_a_joint_driving_one_into_the_other_collides():
+    d = fig4_chain(1)  # m1 end docked to m2 end, face to face
+    names = d.layout.axis_names
+    cm = collision_model_of(d)
+    P = model_of(d).fk(d.q_vector())
+    docked = (model_of(d).index[LinkRef("m1", 1)], model_of(d).index[LinkRef("m2", 1)])
+    assert tuple(sorted(docked)) in cm.docked
+    assert cm.contacts(P) == []
+    # The second wrist axis of m1 at -75 deg swings m2 down into m1's base: exactly that pair.
+    q = d.q_vector()
+    q[names.index("J1_q2")] = np.radians(-75)
+    found = collisions(d, q)
+    assert [(c.a, c.b) for c in found] == [(LinkRef("m1", 0), LinkRef("m2", 1))]
+    assert found[0].depth_m > 3e-3
+    q[names.index("J1_q2")] = np.radians(-30)
+    assert collisions(d, q) == []
+
+
+def test_an_attach_that_interpenetrates_is_refused_naming_the_pair_and_the_twists_that_fit():
+    from designer.examples import fig5_platforms
+
+    s = Session(fig5_platforms())
+    before = s.design
+    with pytest.raises(CollisionError) as e:
+        s.attach("robmat", 2, ("m1", 2), twist=0)  # its end prism would lie inside the platform
+    msg = str(e.value)
+    assert msg.startswith("attach robmat port 2 to m1:2 (twist 0) would make p1.plate (L1) and m10.base (L16) "
+                          "interpenetrate by 42.5 mm")
+    assert msg.endswith("; twists 1, 2, 3 would not collide") and e.value.free_twists == [1, 2, 3]
+    assert s.design == before and not s.can_undo()
+    for k in e.value.free_twists:  # each twist it names really fits
+        assert collisions(attach_checked(before, "robmat", 2, ("m1", 2), twist=k)) == []
+
+
+def test_an_attach_that_no_twist_can_fix_says_so():
+    s = Session(folded_chain(4))
+    with pytest.raises(CollisionError, match=r"m1\.base \(L1\) and m5\.base \(L9\) interpenetrate by 50\.0 mm .*"
+                                             r"no other twist of this connector avoids it"):
+        s.attach("robmat", 1, ("m4", 1), twist=0)  # the folded chain's third pair would sit inside the first
+
+
+def test_a_connect_that_interpenetrates_is_refused():
+    d = fig4_chain(2).place("robmat", module_id="x", T_world_root=IDENTITY_AT_1M)
+    d = d.attach("robmat", 4, ("x", 4), module_id="y")
+    with pytest.raises(CollisionError, match=r"connect m1:1 to y:1 \(twist 0\) would make .* interpenetrate by 50\.0 mm; "
+                                             r"twists 1, 2, 3 would not collide"):
+        connect_checked(d, ("m1", 1), ("y", 1), twist=0)
+    assert collisions(connect_checked(d, ("m1", 1), ("y", 1), twist=1)) == []
+
+
+def test_a_file_whose_stored_pose_collides_still_opens_and_reports_its_collisions(tmp_path):
+    d = folded_chain(6)  # built without the physical checks, as a file could hold it
+    s = Session()
+    doc = json.loads(Session(d).design_json())
+    s.load_bytes(json.dumps(doc).encode(), "folded.json")
+    found = collisions(s.design)
+    assert {frozenset((c.a.module, c.b.module)) for c in found} == {frozenset(("m1", "m5")), frozenset(("m2", "m6"))}
+
+
+def test_a_type_without_shapes_is_not_checked_and_says_so():
+    from designer.examples import fig3b_ring
+
+    d = fig3b_ring("robmat_seed")
+    cm = collision_model_of(d)
+    assert cm.unchecked_types == ("robmat_seed",) and not cm.checked.any()
+    assert collisions(d) == []  # its meshes overlap by design: nothing is claimed
+
+
+# ------------------------------------------------ independent cross-check
+def shape_mesh(shape) -> trimesh.Trimesh:
+    if isinstance(shape, BoxShape):
+        m = trimesh.creation.box(extents=shape.size)
+    elif isinstance(shape, SphereShape):
+        m = trimesh.creation.icosphere(subdivisions=3, radius=shape.radius)
+    elif isinstance(shape, CylinderShape):
+        m = trimesh.creation.cylinder(radius=shape.radius, height=shape.length, sections=48)
+    elif isinstance(shape, CapsuleShape):
+        m = trimesh.creation.capsule(radius=shape.radius, height=shape.length, count=[24, 24])
+    m.apply_transform(shape.matrix)
+    return m
+
+
+def link_mesh(d: Design, ref: LinkRef, T: np.ndarray) -> trimesh.Trimesh:
+    spec = d.type_of(ref.module).links[ref.index]
+    parts = [shape_mesh(s) for s in spec.collision]
+    m = trimesh.boolean.union(parts, engine="manifold") if len(parts) > 1 else parts[0]
+    m.apply_transform(T)
+    return m
+
+
+def test_fcl_pairs_agree_with_mesh_booleans_at_random_poses():
+    d = fig4_chain(1).attach("tool", 1, ("m2", 1))
+    model = model_of(d)
+    cm = collision_model_of(d)
+    rng = np.random.default_rng(7)
+    lim = d.axis_limits()
+    checked = 0
+    for _ in range(25):
+        q = rng.uniform(lim[:, 0], lim[:, 1])
+        P = model.fk(q)
+        found = {(c.a, c.b): c.depth_m for c in cm.contacts(P)}
+        meshes = {ref: link_mesh(d, ref, P[i]) for i, ref in enumerate(model.links)}
+        refs = list(model.links)
+        for i in range(len(refs)):
+            for j in range(i + 1, len(refs)):
+                pair = (min(i, j), max(i, j))
+                if pair in cm.excluded:
+                    continue
+                a, b = refs[i], refs[j]
+                depth = found.get((a, b), found.get((b, a)))
+                vol = trimesh.boolean.intersection([meshes[a], meshes[b]], engine="manifold").volume
+                if depth is not None and depth > 2e-3:
+                    assert vol > 1e-9, (a, b, depth, vol)  # FCL says 2 mm deep: the solids overlap
+                    checked += 1
+                if vol > 5e-8:  # the solids overlap by 50 mm^3 or more: FCL must report the pair
+                    assert depth is not None and depth > tol.contact, (a, b, vol)
+    assert checked >= 3  # the random poses did produce collisions to compare
