@@ -205,8 +205,13 @@ def cmd_workspace(a) -> int:
 
         bar = tqdm(total=a.samples, unit="samples", file=sys.stderr)
         progress = lambda done, total: bar.update(done - bar.n)
+    cm = None
+    if a.collision_free:
+        from .core._collision import collision_model_of
+
+        cm = collision_model_of(d, _meshes(a.catalog))
     ws = sample_workspace(model, link, a.samples, rng=np.random.default_rng(a.seed), q_base=d.q_vector(),
-                          progress=progress)
+                          progress=progress, collision_model=cm)
     if bar is not None:
         bar.close()
     summary = {"link": model.labels[link], **ws.summary()}
@@ -271,6 +276,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("-o", "--output", metavar="cloud.ply")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--progress", action="store_true", help="always show a progress bar")
+    sp.add_argument("--collision-free", action="store_true",
+                    help="drop samples at which links interpenetrate (reported as n_colliding)")
     sp = add("serve", cmd_serve, "start the web designer", file=False)
     sp.add_argument("--host", default="127.0.0.1",
                     help="address to listen on (default 127.0.0.1, this machine only; 0.0.0.0 for every address, "

@@ -157,3 +157,39 @@ def test_fcl_pairs_agree_with_mesh_booleans_at_random_poses():
                 if vol > 5e-8:  # the solids overlap by 50 mm^3 or more: FCL must report the pair
                     assert depth is not None and depth > tol.contact, (a, b, vol)
     assert checked >= 3  # the random poses did produce collisions to compare
+
+
+def test_collision_free_workspace_drops_and_counts_colliding_samples():
+    from designer.core import sample_workspace
+
+    d = load(ROOT / "examples" / "fig4_six_chain.json")
+    model = model_of(d)
+    leaf = model.labels.index("L12")
+    every = sample_workspace(model, leaf, 600, rng=3, keep_q=True)
+    free = sample_workspace(model, leaf, 600, rng=3, keep_q=True, collision_model=collision_model_of(d))
+    assert every.n_colliding is None and free.n_colliding > 0
+    assert free.n_points + free.n_colliding == 600
+    cm = collision_model_of(d)
+    assert not any(cm.any_contact(model.fk(q)) for q in free.q_samples)
+    assert sum(cm.any_contact(model.fk(q)) for q in every.q_samples) == free.n_colliding  # same seed, same draws
+
+
+def test_collision_free_ik_never_returns_a_colliding_pose():
+    from designer.core import solve_ik
+
+    d = fig4_chain(1)
+    model = model_of(d)
+    q = d.q_vector()
+    q[d.layout.axis_names.index("J1_q2")] = np.radians(-75)  # m2 inside m1's base
+    link = model.labels.index("L4")
+    target = model.fk(q)[link]
+    plain = solve_ik(model, d.q_vector(), link, target)
+    assert plain.success and collisions(d, plain.q)  # reachable, but only through a collision
+    safe = solve_ik(d, d.q_vector(), link, target, collision_free=True, rng=0)
+    assert not safe.success and "interpenetrate" in safe.message and not collisions(d, safe.q)
+    # A reachable, collision-free target is still found.
+    q[d.layout.axis_names.index("J1_q2")] = np.radians(-30)
+    ok = solve_ik(d, d.q_vector(), link, model.fk(q)[link], collision_free=True, rng=0)
+    assert ok.success and not collisions(d, ok.q)
+    with pytest.raises(ValueError, match="collision_free=True needs the design"):
+        solve_ik(model, d.q_vector(), link, target, collision_free=True)

@@ -218,6 +218,29 @@ class CollisionModel:
         found = [Contact(self.links[i], self.links[j], d) for (i, j), d in deepest.items() if d > tol.contact]
         return sorted(found, key=lambda c: (-c.depth_m, str(c.a), str(c.b)))
 
+    def any_contact(self, poses: np.ndarray) -> bool:
+        """Whether any pair interpenetrates deeper than ``tol.contact`` (stops
+        at the first; for sampling)."""
+        if not self._objects:
+            return False
+        fcl = self._fcl
+        hit = [False]
+        request = fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
+
+        def callback(o1, o2, _data):
+            result = fcl.CollisionResult()
+            if fcl.collide(o1, o2, request, result):
+                for c in result.contacts:
+                    if c.penetration_depth > tol.contact and self._pair(c) is not None:
+                        hit[0] = True
+                        return True  # done
+            return False
+
+        with self._lock:
+            self._set_poses(poses)
+            self._manager.collide(None, callback)
+        return hit[0]
+
     def min_clearance(self, poses: np.ndarray) -> tuple[float | None, tuple[LinkRef, LinkRef] | None]:
         """The smallest distance (m) between checked links that are neither
         excluded nor docked to each other (0 if some interpenetrate), and

@@ -229,6 +229,8 @@ def solve_ik(
     closure_weight: float = 1.0,
     restarts: int = 0,
     rng: np.random.Generator | int | None = None,
+    collision_free: bool = False,
+    collision_model=None,
 ) -> IKResult:
     """Joint values that put link ``link`` (index into ``model.links``) at ``target``.
 
@@ -245,11 +247,28 @@ def solve_ik(
         restarts: extra attempts from random joint values within limits (on
             the moving axes) when an attempt fails; the best is returned.
         rng: generator or seed for the restarts.
+        collision_free: never return a pose at which links interpenetrate: a
+            converged attempt that collides counts as failed and the solver
+            tries other random starts (at least 8 attempts in all); if every
+            one collides, the result has success False and says so. Needs the
+            design's collision model: pass the ``Design`` itself as ``model``
+            or give ``collision_model=collision_model_of(design)``.
 
     Returns an :class:`IKResult`; ``success`` is False, with the residual in
     the message, when the target is out of reach, the solver stalls in a
     local minimum, or a loop would not stay closed.
     """
+    from ._collision import collision_model_of
+    from ._design import Design
+    from ._kinematics import model_of
+
+    if isinstance(model, Design):
+        design = model
+        model = model_of(design)
+        if collision_free and collision_model is None:
+            collision_model = collision_model_of(design)
+    if collision_free and collision_model is None:
+        raise ValueError("collision_free=True needs the design: pass the Design as model, or collision_model=")
     q0 = _check_q(model, q0)
     assert q0.shape == (model.n_axes,), f"q0 must be one configuration ({model.n_axes},), got {q0.shape}"
     link = _check_link(model, link)
@@ -269,8 +288,10 @@ def solve_ik(
 
     best = None
     total_it = 0
+    collided = 0
     start = np.array(q0, dtype=float)
-    for attempt in range(restarts + 1):
+    attempts = max(restarts + 1, 8) if collision_free else restarts + 1
+    for attempt in range(attempts):
         if attempt:
             start = np.array(q0, dtype=float)
             start[free] = gen.uniform(lo[free], hi[free])
@@ -280,6 +301,14 @@ def solve_ik(
             damping=damping, closure_weight=closure_weight,
         )
         total_it += it
+        if collision_free and collision_model.any_contact(model.fk(q)):
+            collided += 1
+            # A colliding pose is never returned: this attempt counts as the start, unmoved.
+            q = np.array(q0, dtype=float)
+            poses0 = model.fk(q)
+            e_w, e_p = _errors(poses0[link], target_R, target_p)
+            c = _closure_rows(model, q, poses0, chords)[0]
+            ok = False
         score = float(e_p @ e_p + (0.0 if position_only else e_w @ e_w) + c @ c)
         if best is None or (ok, -score) > (best[0], -best[1]):
             best = (ok, score, q, e_w, e_p, c, stalled)
@@ -300,10 +329,13 @@ def solve_ik(
         msg = f"failed: no joint axis moves this link; {desc}"
     elif chords and clo > 10 * tol.closure:
         msg = f"failed: the loop(s) would not stay closed; {desc}"
+    elif collision_free and collided:
+        msg = (f"failed: {collided} of {attempts} attempts reached poses where links interpenetrate; "
+               f"best collision-free {desc}")
     else:
         why = "stalled (out of reach or a local minimum)" if stalled else f"no convergence in {max_iter} iterations"
-        if restarts:
-            why += f" after {restarts + 1} attempts"
+        if attempts > 1:
+            why += f" after {attempts} attempts"
         msg = f"failed: {why}; best {desc}"
     return IKResult(
         q=q, success=bool(ok), position_error_m=pos_err, rotation_error_rad=rot_err,

@@ -22,6 +22,10 @@ reachable pose. Two ways, chosen with ``loops``:
   are dropped (counted in ``n_rejected``). Samples the closed loops' own
   mobility too, but costs a numerical solve per sample.
 
+Collision-free sampling (``collision_model=``, a
+:class:`~designer.core._collision.CollisionModel` of the same design): samples
+at which links interpenetrate are dropped and counted in ``n_colliding``.
+
 The hull volume uses ``trimesh`` (which needs scipy for the convex hull);
 degenerate point sets (a point, a curve, a flat patch) have volume 0.
 """
@@ -55,6 +59,7 @@ class Workspace:
     sampled_axes: tuple[str, ...]  # names of the axes that were sampled
     loops: str = "hold"  # how loop closures were treated ("hold", "project", "none")
     n_rejected: int = 0  # samples dropped because a loop would not close
+    n_colliding: int | None = None  # samples dropped because links interpenetrate (None: not checked)
     q_samples: np.ndarray | None = field(default=None, repr=False)  # (n, n_axes) joint values of the points
 
     @property
@@ -69,6 +74,7 @@ class Workspace:
             "n_samples": int(self.n_samples),
             "n_points": self.n_points,
             "n_rejected": int(self.n_rejected),
+            "n_colliding": None if self.n_colliding is None else int(self.n_colliding),
             "joint_loops": self.loops,  # how closed chains were sampled ("none": the design has none)
             "sampled_axes": list(self.sampled_axes),
             "bbox_min_m": [float(x) for x in self.bbox_min] if self.n_points else None,
@@ -116,6 +122,7 @@ def sample_workspace(
     progress: Callable[[int, int], None] | None = None,
     loops: str = "hold",
     keep_q: bool = False,
+    collision_model=None,
 ) -> Workspace:
     """Sample the positions the origin of ``link`` (index into ``model.links``) can reach.
 
@@ -129,6 +136,8 @@ def sample_workspace(
         loops: ``"hold"`` or ``"project"`` (module doc); ignored without
             loops through joints.
         keep_q: also keep the joint values of the points in ``q_samples``.
+        collision_model: the design's collision model: drop samples at which
+            links interpenetrate (counted in ``n_colliding``).
     """
     link = _check_link(model, link)
     n_samples = int(n_samples)
@@ -157,6 +166,7 @@ def sample_workspace(
 
     pts, qs = [], []
     rejected = 0
+    colliding = 0
     done = 0
     while done < n_samples:
         m = min(batch, n_samples - done)
@@ -169,7 +179,13 @@ def sample_workspace(
                 ok[i] = err <= 10 * tol.closure
             rejected += int((~ok).sum())
             Q = Q[ok]
-        P = model.fk(Q)[:, link, :3, 3] if Q.shape[0] else np.zeros((0, 3))
+        if Q.shape[0] and collision_model is not None:
+            poses = model.fk(Q)
+            free = np.array([not collision_model.any_contact(T) for T in poses], dtype=bool)
+            colliding += int((~free).sum())
+            Q, P = Q[free], poses[free][:, link, :3, 3]
+        else:
+            P = model.fk(Q)[:, link, :3, 3] if Q.shape[0] else np.zeros((0, 3))
         pts.append(P)
         if keep_q:
             qs.append(Q)
@@ -192,6 +208,7 @@ def sample_workspace(
         sampled_axes=tuple(model.axis_names[a] for a in axes),
         loops=mode,
         n_rejected=rejected,
+        n_colliding=colliding if collision_model is not None else None,
         q_samples=(np.concatenate(qs) if qs else np.zeros((0, model.n_axes))) if keep_q else None,
     )
 
