@@ -193,3 +193,42 @@ def test_collision_free_ik_never_returns_a_colliding_pose():
     assert ok.success and not collisions(d, ok.q)
     with pytest.raises(ValueError, match="collision_free=True needs the design"):
         solve_ik(model, d.q_vector(), link, target, collision_free=True)
+
+
+def test_the_page_turns_colliding_links_red_and_names_the_pair_while_a_slider_moves():
+    from designer.testing import DesignerHarness
+
+    with DesignerHarness(fig4_chain(1)) as h:
+        page = h.page()
+
+        def color(module, link):
+            return tuple(page.client.scene_node(f"/design/{module}/{link}/mesh").props["color"])
+
+        def listed():
+            return next(m for m in page.client.markdown_contents() if m.startswith("**Collisions**"))
+
+        own = {(m, l): color(m, l) for m in ("m1", "m2") for l in ("base", "end")}
+        assert listed() == "**Collisions**: none"
+        page.move_slider("J1_q2", -75.0)
+        h.settle()
+        red = {k for k in own if color(*k) == (230, 30, 30)}
+        assert red == {("m1", "base"), ("m2", "end")}
+        assert "m1.base (L1) and m2.end (L4), 3.6 mm deep" in listed()
+        page.move_slider("J1_q2", -30.0)
+        h.settle()
+        assert {k: color(*k) for k in own} == own and listed() == "**Collisions**: none"
+
+
+def test_a_refused_attach_on_the_page_says_which_twists_would_fit():
+    from designer.examples import fig5_platforms
+    from designer.testing import DesignerHarness
+
+    with DesignerHarness(fig5_platforms()) as h:
+        page = h.page()
+        before = h.session.design
+        page.click_port("m1", 2)
+        why = page.attach("robmat", 2, twist=0, expect_refusal=True)
+        assert "interpenetrate by 42.5 mm" in why and why.endswith("twists 1, 2, 3 would not collide")
+        assert h.session.design == before
+        page.attach("robmat", 2, twist=1)
+        assert page.metrics()["modules"] == len(before.modules) + 1

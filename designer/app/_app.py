@@ -20,12 +20,13 @@ import viser
 
 from .._resources import EXAMPLES_DIR
 from ..core import Design, DesignerError, FileFormatError, model_of
+from ..core._collision import collision_model_of
 from ..core._meshes import MeshLibrary
 from ..examples import default_design
 from ..session import Change, Session
 from ._events import EventWorker, PageEvent, merge_slider_runs
 from ._guard import AccessPolicy, guarded_server
-from ._panel import ClientPanel
+from ._panel import ClientPanel, collisions_markdown
 from ._scene import SceneView
 
 
@@ -232,23 +233,46 @@ class DesignerApp:
         reported and the others still show the new design."""
         structure = change.kind != "pose"
         problems: list[str] = []
+        contacts = self._contacts(change.design, problems)
         with self.server.atomic():
             try:
                 if structure:
                     self.scene.sync(change.design, self.session.poses())
                 else:
                     self.scene.set_poses(change.design, self.session.poses())
+                self.scene.show_collisions({r for c in contacts for r in (c.a, c.b)})
             except Exception as e:  # noqa: BLE001 - a view's bug must not stale the others
                 problems.append(f"the 3-D view failed to show the change ({type(e).__name__}: {e})")
             moved = change.moved_axes()
             only = None if moved is None else set(moved)
+            text = collisions_markdown(change.design, contacts, self._unchecked(change.design))
             for panel in list(self._panels.values()):
                 try:
                     panel.refresh(structure=structure, only_axes=only)
+                    panel.show_collisions(text)
                 except Exception as e:  # noqa: BLE001
                     problems.append(f"a page failed to show the change ({type(e).__name__}: {e})")
         for p in problems:
             self.session._warn(p)
+
+    def _contacts(self, design: Design, problems: list[str] | None = None) -> list:
+        """The design's colliding pairs at its pose (one query per change)."""
+        try:
+            return collision_model_of(design, self.meshes).contacts(self.session.poses())
+        except Exception as e:  # noqa: BLE001 - a failing check must not stop the views
+            if problems is not None:
+                problems.append(f"the collision check failed ({type(e).__name__}: {e})")
+            return []
+
+    def _unchecked(self, design: Design) -> tuple[str, ...]:
+        try:
+            return collision_model_of(design, self.meshes).unchecked_types
+        except Exception:  # noqa: BLE001
+            return ()
+
+    def collisions_text(self) -> str:
+        d = self.session.design
+        return collisions_markdown(d, self._contacts(d), self._unchecked(d))
 
     def _on_warning(self, message: str) -> None:
         for panel in list(self._panels.values()):

@@ -49,6 +49,22 @@ def metrics_markdown(m: dict) -> str:
     return "\n".join(rows)
 
 
+COLLISIONS_SHOWN = 6
+
+
+def collisions_markdown(design: Design, contacts, unchecked: tuple[str, ...] = ()) -> str:
+    """The page's collision line: none, or the pairs (deepest first) with depths."""
+    note = f" (not checked: {', '.join(unchecked)}, which give no collision shapes)" if unchecked else ""
+    if not contacts:
+        return f"**Collisions**: none{note}"
+    lines = [f"**Collisions**: {len(contacts)} pair{'s' if len(contacts) > 1 else ''} interpenetrate{note}"]
+    for c in contacts[:COLLISIONS_SHOWN]:
+        lines.append(f"- {c.describe(design)}")
+    if len(contacts) > COLLISIONS_SHOWN:
+        lines.append(f"- ... and {len(contacts) - COLLISIONS_SHOWN} more")
+    return "\n".join(lines)
+
+
 class ClientPanel:
     def __init__(self, app: "DesignerApp", client: viser.ClientHandle):
         self.app = app
@@ -94,6 +110,7 @@ class ClientPanel:
         with self._joints_tab:
             self.reset_btn = gui.add_button("Reset pose")
             self.random_btn = gui.add_button("Random pose")
+            self.collisions_md = gui.add_markdown(app.collisions_text())
             self.joints_md = gui.add_markdown("")
         with tabs.add_tab("AIM", icon=viser.Icon.TABLE):
             self.aim_md = gui.add_markdown("")
@@ -475,6 +492,11 @@ class ClientPanel:
             v = float(q[i])
             if abs(h.value - v) > 1e-6 and not pending(cid, key):
                 h.value = v
+
+    def show_collisions(self, text: str) -> None:
+        with self._lock:
+            if self.collisions_md.content != text:
+                self.collisions_md.content = text
 
     def echo_slider(self, key: tuple[str, int]) -> None:
         """Send the design's value of slider ``key`` to this page even if the

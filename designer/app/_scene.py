@@ -20,6 +20,7 @@ from ..core._meshes import MeshLibrary, default_mesh_library
 
 PORT_RADIUS = 0.007
 FREE_PORT_COLOR = (40, 200, 90)
+COLLIDING_COLOR = (230, 30, 30)
 
 
 def node_name(module: str, link: str) -> str:
@@ -37,6 +38,8 @@ class _LinkNodes:
     extras: dict[str, object] = field(default_factory=dict)  # name -> handle (ports, axes, labels)
     hidden: dict[str, object] = field(default_factory=dict)  # port markers of ports just taken, soon removed
     pose: np.ndarray | None = None
+    color: tuple[int, int, int] = (180, 180, 190)  # the link's own colour
+    red: bool = False  # shown as colliding
 
 
 class SceneView:
@@ -91,7 +94,7 @@ class SceneView:
                     else:
                         mesh = scene.add_mesh_simple(f"{name}/mesh", data.vertices, data.faces, color=spec.color)
                         self._bind_module_click(mesh, l.module)
-                nodes = _LinkNodes(frame, mesh)
+                nodes = _LinkNodes(frame, mesh, color=tuple(spec.color))
                 self._links[key] = nodes
                 if l.index == 0:
                     nodes.extras["name"] = scene.add_label(f"{name}/name", l.module, position=(0.0, 0.0, 0.0),
@@ -184,6 +187,15 @@ class SceneView:
         if nodes.mesh is not None:
             nodes.mesh.remove()
         nodes.frame.remove()
+
+    def show_collisions(self, colliding: set) -> None:
+        """Colliding links (LinkRefs) red, the others in their own colour;
+        only links whose state changed are sent."""
+        for (mid, idx), nodes in self._links.items():
+            red = LinkRef(mid, idx) in colliding
+            if red != nodes.red and nodes.mesh is not None:
+                nodes.mesh.color = COLLIDING_COLOR if red else nodes.color
+                nodes.red = red
 
     def set_poses(self, design: Design, poses: np.ndarray) -> int:
         """Move link frames to ``poses``; only frames whose pose changed are sent.
