@@ -217,6 +217,24 @@ def test_dtypes_float32_int_accepted_complex_refused():
         space_jacobian(model, q, 1, poses=np.zeros((2, 4, 4)))
 
 
+def test_one_kernel_signature_for_every_kind_of_input():
+    """Read-only, strided, Fortran-ordered, float32 input, batches and the
+    Jacobian all run the one compiled signature (no second compile)."""
+    from designer.core import _fk_kernels as K
+
+    model = model_of(custom_design())
+    Q = random_q(model, np.random.default_rng(7), size=(4,))
+    ro = Q.copy()
+    ro.flags.writeable = False
+    for x in (Q, ro, ro[0], Q[:, ::-1][:, ::-1], np.asfortranarray(Q), Q.astype(np.float32)):
+        model.fk(x)
+        space_jacobian(model, x, model.n_links - 1)
+    P = model.fk(ro)
+    P.flags.writeable = False
+    space_jacobian(model, ro, 2, poses=P)
+    assert len(K.walk.signatures) == 1
+
+
 def test_empty_design_and_design_without_joint_axes():
     empty = model_of(Design())
     assert empty.fk(np.zeros(0)).shape == (0, 4, 4)

@@ -38,7 +38,7 @@ import math
 import numpy as np
 
 from . import _se3
-from ._kinematics import ShapeError, _kernels, joint_array
+from ._kinematics import ShapeError, _kernels, joint_array, kernel_array
 
 __all__ = [
     "body_jacobian",
@@ -101,8 +101,8 @@ def space_jacobian(model, q: np.ndarray, link: int, poses: np.ndarray | None = N
     path = model._axis_path(link)
     J = np.zeros((B, 6, model.n_axes))
     if path.size:
-        _kernels().walk(np.ascontiguousarray(q.reshape(B, model.n_axes)), path, False, *prog,
-                        np.ascontiguousarray(poses.reshape((B,) + shape[-3:])), J)
+        _kernels().walk(kernel_array(q.reshape(B, model.n_axes)), path, False, *prog,
+                        kernel_array(poses.reshape((B,) + shape[-3:])), J)
     return J.reshape(batch + (6, model.n_axes))
 
 

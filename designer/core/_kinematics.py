@@ -69,6 +69,14 @@ def joint_array(q, n_axes: int) -> np.ndarray:
     return a
 
 
+def kernel_array(a, dtype=np.float64) -> np.ndarray:
+    """``a`` as the one array type the kernel is compiled for: C-contiguous,
+    writable, of ``dtype`` (a read-only or strided array would make numba
+    compile the kernel a second time for it)."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    return a if a.flags.writeable else a.copy()
+
+
 def _screw_frames(S: np.ndarray):
     """Frames G (m, 4, 4) with exp([S] t) = G J(t) G^-1 for twists S (m, 6):
     J a z rotation (with pitch h times t along z) for |w| = 1 (kind 1), or a
@@ -160,11 +168,15 @@ class KinematicModel:
         last = np.arange(m) == lo[link + 1] - 1
         right = np.where(last[:, None, None], self.post[link], G[np.minimum(np.arange(m) + 1, m - 1)])
         A = _se3.inv(G) @ right
-        axis = self.qidx[active].astype(np.int64)
-        assert m == 0 or (axis.min() >= 0 and axis.max() < self.n_axes)
-        flat = (lambda T: np.ascontiguousarray(T[:, :3, :].reshape(-1, 12)))
-        return Program(np.ascontiguousarray(self.parent, dtype=np.int64), flat(A0), lo, axis, kind,
-                       np.ascontiguousarray(pitch), flat(A))
+        axis = kernel_array(self.qidx[active], np.int64)
+        parent = kernel_array(self.parent, np.int64)
+        # The kernel does not check bounds: every index it follows must be valid.
+        if m and not (axis.min() >= 0 and axis.max() < self.n_axes):
+            raise ValueError(f"joint axis indices outside 0..{self.n_axes - 1}")
+        if parent.shape != (n,) or not np.all((parent >= -1) & (parent < np.arange(n))):
+            raise ValueError("links are not in topological order (each parent before its children)")
+        return Program(parent, kernel_array(A0[:, :3, :].reshape(-1, 12)), lo, axis, kind, kernel_array(pitch),
+                       kernel_array(A[:, :3, :].reshape(-1, 12)))
 
     def fk(self, q: np.ndarray) -> np.ndarray:
         """T_world_link for every link: q (..., n_axes) -> (..., n_links, 4, 4).
@@ -176,7 +188,7 @@ class KinematicModel:
         q = joint_array(q, self.n_axes)
         batch = q.shape[:-1]
         B = math.prod(batch)
-        Q = np.ascontiguousarray(q.reshape(B, self.n_axes))
+        Q = kernel_array(q.reshape(B, self.n_axes))
         out = np.empty((B, self.n_links, 4, 4))
         _kernels().walk(Q, self._every_link, True, *self._program, out, np.empty((B, 6, 0)))
         return out.reshape(batch + (self.n_links, 4, 4))
