@@ -13,7 +13,7 @@ from designer.core._collision import collision_model_of, collisions
 from designer.core._edits import CollisionError, attach_checked, connect_checked
 from designer.core._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
 from designer.core._tolerance import tol
-from designer.examples import EXAMPLES, example_document, fig4_chain
+from designer.examples import EXAMPLES, fig4_chain
 from designer.session import Session
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -29,7 +29,6 @@ from ._guard import AccessPolicy, guarded_server
 from ._panel import ClientPanel, collisions_markdown
 from ._scene import SceneView
 
-
 # A browser may close while its panel is being built or refreshed; viser says
 # so for every message it then drops. That is normal for a server.
 warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)

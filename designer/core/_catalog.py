@@ -331,6 +331,10 @@ class PortSpec(_Frozen):
     link: str
     T_link_port: tuple[tuple[float, float, float, float], ...]
     gender: Gender = "genderless"
+    connector: str | None = Field(default=None, max_length=64, description=(
+        "Connector type (e.g. Timor's 'ISO 9409-1-A50'); two ports mate only with the same type and size. "
+        "None: the catalog's generic connector."))
+    size: float | None = Field(default=None, gt=0, description="Connector size (its source's units, e.g. mm); must match too.")
 
     @field_validator("T_link_port")
     @classmethod
@@ -344,6 +348,14 @@ class PortSpec(_Frozen):
         return np.array(self.T_link_port, dtype=float)
 
 
+class PortPermutation(_Frozen):
+    """One symmetry of a module type given by hand: where each port goes, and
+    the quarter turns it adds to a connector's twist at that port."""
+
+    ports: dict[int, int] = Field(description="port number -> the port it is mapped to (a permutation of all ports)")
+    twist: dict[int, int] = Field(default_factory=dict, description="port number -> quarter turns added (0-3)")
+
+
 class ModuleType(_Frozen):
     """A module type from the catalog (RobMAT module, platform, tool, ...)."""
 
@@ -355,6 +367,10 @@ class ModuleType(_Frozen):
     joints: tuple[JointSpec, ...] = Field(default=(), max_length=limits.links_per_type)
     ports: tuple[PortSpec, ...] = Field(min_length=1, max_length=limits.ports_per_type)
     twists: tuple[int, ...] = (0, 1, 2, 3)
+    symmetry: Literal["none", "auto"] | tuple[PortPermutation, ...] = Field(default="none", description=(
+        "Which relabellings of the type's ports give the same module (same-robot detection): 'none' (every port "
+        "distinct), 'auto' (the rotations of the type's frame that map its ports, meshes and joints onto "
+        "themselves, derived from the geometry) or an explicit list of port permutations with twist offsets."))
 
     @model_validator(mode="before")
     @classmethod
@@ -459,6 +475,14 @@ class ModuleType(_Frozen):
                              "(the joints must make the links one tree)")
         if not self.twists or any(k not in (0, 1, 2, 3) for k in self.twists):
             raise ValueError(f"twists must be a non-empty subset of 0, 1, 2, 3, got {list(self.twists)}")
+        if not isinstance(self.symmetry, str):
+            ports = set(numbers)
+            for i, g in enumerate(self.symmetry):
+                if set(g.ports) != ports or set(g.ports.values()) != ports:
+                    raise ValueError(f"symmetry {i}: 'ports' must map every port ({sorted(ports)}) onto a port, each once")
+                bad = {p: k for p, k in g.twist.items() if p not in ports or k not in (0, 1, 2, 3)}
+                if bad:
+                    raise ValueError(f"symmetry {i}: 'twist' must give 0-3 quarter turns for ports of the type, got {bad}")
         return self
 
     # Derived lookups ------------------------------------------------------

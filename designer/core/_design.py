@@ -268,7 +268,14 @@ class Design:
                 raise EditError(f"port {ref.port} of module {ref.module} is already used (docked to port {o.port} of {o.module})")
 
     def _check_mate(self, ta: ModuleType, pa: int, tb: ModuleType, pb: int, twist: int, where: str) -> None:
-        ga, gb = ta.port(pa).gender, tb.port(pb).gender
+        sa, sb = ta.port(pa), tb.port(pb)
+        if (sa.connector, sa.size) != (sb.connector, sb.size):
+            def kind(s):
+                return (s.connector or "the generic connector") + (f" of size {s.size:g}" if s.size is not None else "")
+
+            raise EditError(f"{where}: connectors do not fit: port {pa} of {ta.name} is {kind(sa)}, "
+                            f"port {pb} of {tb.name} is {kind(sb)}")
+        ga, gb = sa.gender, sb.gender
         if not self.catalog.genders_mate(ga, gb):
             raise EditError(
                 f"{where}: connectors do not mate: port {pa} of {ta.name} is {ga}, port {pb} of {tb.name} is {gb}"
