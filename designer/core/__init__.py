@@ -37,6 +37,13 @@ from ._kinematics import (
     model_of,
     solve_closure,
 )
+from ._statics import (
+    gravity_torques,
+    load_ratios,
+    statics_summary,
+    total_mass,
+    worst_load,
+)
 from ._tolerance import Tolerance, tol
 from ._urdf import CutConnection, UrdfExport, export_urdf
 from ._workspace import Workspace, sample_workspace, write_ply
@@ -50,4 +57,5 @@ __all__ = [
     "parse_module_type", "repeated_pattern", "solve_closure", "tol",
     "body_jacobian", "link_manipulability", "manipulability", "point_jacobian", "space_jacobian",
     "IKResult", "solve_ik", "Workspace", "sample_workspace", "write_ply", "CutConnection", "UrdfExport", "export_urdf",
+    "gravity_torques", "load_ratios", "statics_summary", "total_mass", "worst_load",
 ]

@@ -3,12 +3,18 @@
 A URDF is a tree rooted at one link. The export is the model's tree:
 
 - every design link is a URDF link named by its AIM label (``L3``), with the
-  catalog mesh (in the link frame) as visual and collision geometry;
+  catalog mesh (in the link frame) as visual and collision geometry and,
+  when its type gives a mass (or a payload), an ``<inertial>``: mass, the
+  centre of mass as origin, the inertia about it (link and payload combined
+  by the parallel axis theorem, designer.core._statics.link_inertial);
 - a module's internal joint with k axes becomes k one-axis URDF joints named
   by the axis names (``J3_q1``, ``J3_q2``, ``J3_q3``) joined by massless links
   ``J3_a1``, ``J3_a2``; a module entered through its end link has the chain
   reversed (``J3_q3`` first, axes the negated screws), exactly as the model
   walks it, so a URDF joint value equals the design's axis value;
+- joint limits are the catalog's: ``lower``/``upper``, and ``effort`` and
+  ``velocity`` where the type gives them (else ``limit_effort`` and
+  ``limit_velocity``);
 - a connector becomes a fixed joint named by its label (``J2``);
 - each molecule's root link hangs from a ``world`` link by a fixed joint
   ``world_to_<label>`` carrying the molecule's base pose.
@@ -41,6 +47,7 @@ from . import _se3
 from ._design import Design, JointRef, LinkRef, PortRef
 from ._errors import DesignerError
 from ._kinematics import model_of
+from ._statics import link_inertial
 
 PITCH_TOL = 1e-9
 ON_AXIS_TOL = 1e-12
@@ -163,6 +170,19 @@ def _mesh_filename(mesh: str, mesh_dir: str | os.PathLike | None, prefix: str | 
 
 
 # ------------------------------------------------------------------ export
+def axis_ratings(design: Design) -> tuple[np.ndarray, np.ndarray]:
+    """(effort, velocity) of every axis in axis order, NaN where the type gives none."""
+    effort = np.full(design.n_axes, np.nan)
+    velocity = np.full(design.n_axes, np.nan)
+    for m in design.modules:
+        t = design.catalog[m.type]
+        sl = design.layout.axis_slices[m.id]
+        axes = [a for j in t.joints for a in j.axes]
+        effort[sl] = [np.nan if a.effort is None else a.effort for a in axes]
+        velocity[sl] = [np.nan if a.velocity is None else a.velocity for a in axes]
+    return effort, velocity
+
+
 def export_urdf(
     design: Design,
     *,
@@ -181,6 +201,8 @@ def export_urdf(
     prefix such as ``"package://modular_designer/static_meshes/"`` or
     ``"file:///abs/path/"`` is given; ``mesh_filename(name)``, if given,
     decides each one (the CLI resolves names in the trusted mesh folders).
+    ``limit_effort`` and ``limit_velocity`` stand in for axes whose type
+    gives no effort or velocity.
     """
     model = model_of(design)
     layout = design.layout
@@ -199,6 +221,17 @@ def export_urdf(
         body = [f'  <link name="{name}">']
         comment = f"module {ref.module} ({t.name}), link {spec.name!r}"
         body.append(f"    {_comment(comment)}")
+        inertial = link_inertial(spec)
+        if inertial is not None:
+            mass, com, I = inertial
+            body += [
+                "    <inertial>",
+                f'      <origin xyz="{_vec(com)}" rpy="0 0 0"/>',
+                f'      <mass value="{_num(mass)}"/>',
+                f'      <inertia ixx="{_num(I[0, 0])}" ixy="{_num(I[0, 1])}" ixz="{_num(I[0, 2])}" '
+                f'iyy="{_num(I[1, 1])}" iyz="{_num(I[1, 2])}" izz="{_num(I[2, 2])}"/>',
+                "    </inertial>",
+            ]
         if spec.mesh:
             mat = f"{t.name}_{spec.name}"
             materials[mat] = spec.color
@@ -230,7 +263,12 @@ def export_urdf(
         ]
         joints_xml.append("\n".join(lines))
 
-    def add_moving(name: str, jtype: str, parent: str, child: str, T: np.ndarray, axis: np.ndarray, lim) -> None:
+    efforts, velocities = axis_ratings(design)
+
+    def add_moving(name: str, jtype: str, parent: str, child: str, T: np.ndarray, axis: np.ndarray, lim,
+                   a: int) -> None:
+        effort = limit_effort if math.isnan(efforts[a]) else efforts[a]
+        velocity = limit_velocity if math.isnan(velocities[a]) else velocities[a]
         joints_xml.append(
             "\n".join(
                 [
@@ -240,7 +278,7 @@ def export_urdf(
                     f'    <child link="{child}"/>',
                     f'    <axis xyz="{_vec(axis)}"/>',
                     f'    <limit lower="{_num(lim[0])}" upper="{_num(lim[1])}" '
-                    f'effort="{_num(limit_effort)}" velocity="{_num(limit_velocity)}"/>',
+                    f'effort="{_num(effort)}" velocity="{_num(velocity)}"/>',
                     "  </joint>",
                 ]
             )
@@ -273,8 +311,9 @@ def export_urdf(
         for n, k in enumerate(active):
             S = model.screws[i, k]
             w, v = S[:3], S[3:]
-            axis_name = model.axis_names[model.qidx[i, k]]
-            lim = model.limits[model.qidx[i, k]]
+            a = int(model.qidx[i, k])
+            axis_name = model.axis_names[a]
+            lim = model.limits[a]
             nw = np.linalg.norm(w)
             if nw > 1e-12:
                 if abs(nw - 1.0) > 1e-9:
@@ -296,16 +335,16 @@ def export_urdf(
                 if through:
                     # The child frame's origin is on the axis: make it the joint frame.
                     # T_joint @ exp(axis q) @ G = (T_joint @ G) @ exp(G^-1 axis q).
-                    add_moving(axis_name, jtype, frame_parent, label, T_joint @ G, G[:3, :3].T @ axis, lim)
+                    add_moving(axis_name, jtype, frame_parent, label, T_joint @ G, G[:3, :3].T @ axis, lim, a)
                 else:
                     mid = f"{jl}_a{n + 1}"
                     add_link(mid)
-                    add_moving(axis_name, jtype, frame_parent, mid, T_joint, axis, lim)
+                    add_moving(axis_name, jtype, frame_parent, mid, T_joint, axis, lim, a)
                     add_fixed(f"{jl}_post", mid, label, G)
             else:
                 mid = f"{jl}_a{n + 1}"
                 add_link(mid)
-                add_moving(axis_name, jtype, frame_parent, mid, T_joint, axis, lim)
+                add_moving(axis_name, jtype, frame_parent, mid, T_joint, axis, lim, a)
                 frame_parent = mid
                 T_acc = np.eye(4)
                 c_prev = c
