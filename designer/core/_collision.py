@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Iterable
 import numpy as np
 
 from ._design import Design, LinkRef
+from ._environment import FLOOR, ObstacleRef
 from ._errors import DesignerError
 from ._kinematics import model_of
 from ._tolerance import tol
@@ -47,10 +48,11 @@ def _fcl():
 
 @dataclass(frozen=True)
 class Contact:
-    """Two links that interpenetrate, and how deep (metres)."""
+    """A link that interpenetrates another link, the floor or an obstacle
+    (``b`` is then an ObstacleRef), and how deep (metres)."""
 
     a: LinkRef
-    b: LinkRef
+    b: "LinkRef | ObstacleRef"
     depth_m: float
 
     def describe(self, design: Design) -> str:
@@ -65,12 +67,16 @@ class Contact:
                 "depth_mm": round(self.depth_m * 1000.0, 3)}
 
 
-def link_name(design: Design, ref: LinkRef) -> str:
+def link_name(design: Design, ref: "LinkRef | ObstacleRef") -> str:
+    if isinstance(ref, ObstacleRef):
+        return str(ref)
     t = design.type_of(ref.module)
     return f"{ref.module}.{t.links[ref.index].name} ({design.layout.link_labels[ref]})"
 
 
-def link_dict(design: Design, ref: LinkRef) -> dict:
+def link_dict(design: Design, ref: "LinkRef | ObstacleRef") -> dict:
+    if isinstance(ref, ObstacleRef):
+        return {"obstacle": ref.name}
     t = design.type_of(ref.module)
     return {"module": ref.module, "link": t.links[ref.index].name, "label": design.layout.link_labels[ref]}
 
@@ -98,8 +104,13 @@ def _convex_hull(fcl, meshes: "MeshLibrary", name: str):
     return fcl.Convex(np.asarray(hull.vertices, dtype=float), len(hull.faces), faces)
 
 
-def link_shapes(design: Design, ref: LinkRef, fcl, meshes: "MeshLibrary") -> list[tuple[object, np.ndarray]] | None:
-    """(fcl geometry, T_link_shape) of one link, or None if its type gives none."""
+def _hull_lowest(vertices: np.ndarray):
+    return lambda T: float((vertices @ T[2, :3] + T[2, 3]).min())
+
+
+def link_shapes(design: Design, ref: LinkRef, fcl, meshes: "MeshLibrary") -> list[tuple] | None:
+    """(fcl geometry, T_link_shape, lowest(T_world_shape) -> z) of one link's
+    shapes, or None if its type gives none."""
     t = design.type_of(ref.module)
     spec = t.links[ref.index]
     col = getattr(spec, "collision", None)
@@ -108,8 +119,9 @@ def link_shapes(design: Design, ref: LinkRef, fcl, meshes: "MeshLibrary") -> lis
     if col == "mesh":
         if not spec.mesh:
             return None
-        return [(_convex_hull(fcl, meshes, spec.mesh), np.eye(4))]
-    return [(_geometry(fcl, s), s.matrix) for s in col]
+        geom = _convex_hull(fcl, meshes, spec.mesh)
+        return [(geom, np.eye(4), _hull_lowest(meshes.load(spec.mesh).vertices.astype(float)))]
+    return [(_geometry(fcl, s), s.matrix, lambda T, s=s: _lowest_z(s, T)) for s in col]
 
 
 class CollisionModel:
@@ -126,6 +138,7 @@ class CollisionModel:
         self.n_links = model.n_links
         self.links = model.links
         objects, owner_link, local = [], [], []
+        self._lowest: list = []  # per link object: T_world_shape -> its lowest world z
         self._owner: dict[int, int] = {}  # id(geometry) -> object index
         unchecked: set[str] = set()
         self.checked = np.zeros(model.n_links, dtype=bool)
@@ -135,17 +148,44 @@ class CollisionModel:
                 unchecked.add(design.module(ref.module).type)
                 continue
             self.checked[i] = True
-            for geom, T in shapes:
+            for geom, T, lowest in shapes:
                 obj = fcl.CollisionObject(geom, fcl.Transform())
                 self._owner[id(geom)] = len(objects)
                 objects.append(obj)
                 owner_link.append(i)
                 local.append(T)
+                self._lowest.append(lowest)
         self.unchecked_types = tuple(sorted(unchecked))
-        self._objects = objects
-        self._geoms = [o for o in objects]  # keep the python objects (and their geometries) alive
+        self._n_link_objects = len(objects)
         self._obj_link = np.asarray(owner_link, dtype=int)
         self._local = np.asarray(local, dtype=float).reshape(-1, 4, 4)
+        # The environment: static bodies after the links (body index n_links + k).
+        self.bodies: list = list(model.links)
+        env = design.env
+        self.floor_z: float | None = None
+        if env.floor is not None:
+            z = env.floor.z if env.floor.z != "auto" else floor_height(design, meshes)
+            if z is not None:
+                # A half space (solid below z). Its AABB is infinite, which fcl's
+                # broadphase tree cannot hold: it is checked against each link object.
+                self.floor_z = float(z)
+                geom = fcl.Halfspace(np.array([0.0, 0.0, 1.0]), self.floor_z)
+                self._owner[id(geom)] = -1
+                self._floor = fcl.CollisionObject(geom, fcl.Transform())
+                self._floor_body = len(self.bodies)
+                self.bodies.append(ObstacleRef(FLOOR))
+        for ob in env.obstacles:
+            geom = _geometry(fcl, ob.shape)
+            T = ob.matrix
+            self._owner[id(geom)] = len(objects)
+            objects.append(fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3])))
+            owner_link.append(len(self.bodies))
+            self.bodies.append(ObstacleRef(ob.name))
+        self._objects = objects
+        self._obj_body = np.asarray(owner_link, dtype=int)
+        if self.floor_z is None:
+            self._floor, self._floor_body = None, -1
+        self._root_links = frozenset(i for i, ref in enumerate(model.links) if ref.module in design.root_poses)
         # Pairs never checked: the two links of each internal joint.
         index = model.index
         excluded: set[tuple[int, int]] = set()
@@ -177,7 +217,7 @@ class CollisionModel:
         moved = ~np.all(np.abs(poses - self._last) <= 1e-12, axis=(1, 2))
         if not moved.any():
             return
-        which = np.flatnonzero(moved[self._obj_link])
+        which = np.flatnonzero(moved[self._obj_link])  # link objects only (the environment stays)
         world = poses[self._obj_link[which]] @ self._local[which]
         fcl = self._fcl
         for k, T in zip(which, world):
@@ -186,12 +226,26 @@ class CollisionModel:
         self._last = poses.copy()
 
     def _pair(self, c) -> tuple[int, int] | None:
-        i = self._obj_link[self._owner[id(c.o1)]]
-        j = self._obj_link[self._owner[id(c.o2)]]
-        if i == j:
-            return None
+        """The (body, body) pair of a contact, None for pairs not checked
+        (one body, an internal joint, or two pieces of the environment)."""
+        i, j = self._body_of(c.o1), self._body_of(c.o2)
         p = (min(i, j), max(i, j))
-        return None if p in self.excluded else p
+        if i == j or p[0] >= self.n_links or p in self.excluded:
+            return None
+        return p
+
+    def _body_of(self, geom) -> int:
+        k = self._owner[id(geom)]
+        return self._floor_body if k < 0 else int(self._obj_body[k])
+
+    def _floor_checks(self, visit) -> None:
+        """``visit(link object, floor object)`` for every link object (the floor
+        is not in the broadphase); stops when visit returns True."""
+        if self._floor is None:
+            return
+        for k in range(self._n_link_objects):
+            if visit(self._objects[k], self._floor):
+                return
 
     # ---------------------------------------------------------- queries
     def contacts(self, poses: np.ndarray) -> list[Contact]:
@@ -215,7 +269,8 @@ class CollisionModel:
         with self._lock:
             self._set_poses(poses)
             self._manager.collide(None, callback)
-        found = [Contact(self.links[i], self.links[j], d) for (i, j), d in deepest.items() if d > tol.contact]
+            self._floor_checks(lambda o, f: callback(o, f, None))
+        found = [Contact(self.bodies[i], self.bodies[j], d) for (i, j), d in deepest.items() if d > tol.contact]
         return sorted(found, key=lambda c: (-c.depth_m, str(c.a), str(c.b)))
 
     def any_contact(self, poses: np.ndarray) -> bool:
@@ -239,6 +294,8 @@ class CollisionModel:
         with self._lock:
             self._set_poses(poses)
             self._manager.collide(None, callback)
+            if not hit[0]:
+                self._floor_checks(lambda o, f: callback(o, f, None))
         return hit[0]
 
     def min_clearance(self, poses: np.ndarray) -> tuple[float | None, tuple[LinkRef, LinkRef] | None]:
@@ -251,13 +308,15 @@ class CollisionModel:
         best = [np.inf, None]
         request = fcl.DistanceRequest()
 
+        floor = self._floor_body
+
         def callback(o1, o2, _data):
             result = fcl.DistanceResult()
             d = fcl.distance(o1, o2, request, result)
-            i = self._obj_link[self._owner[id(result.o1)]]
-            j = self._obj_link[self._owner[id(result.o2)]]
+            i, j = self._body_of(result.o1), self._body_of(result.o2)
             p = (min(i, j), max(i, j))
-            if i != j and p not in self.excluded and p not in self.docked:
+            resting = p[1] == floor and p[0] in self._root_links  # the root module stands on the floor
+            if i != j and p[0] < self.n_links and p not in self.excluded and p not in self.docked and not resting:
                 d = max(float(d), 0.0)
                 if d < best[0]:
                     best[0], best[1] = d, p
@@ -266,13 +325,68 @@ class CollisionModel:
         with self._lock:
             self._set_poses(poses)
             self._manager.distance(None, callback)
+        if self._floor is not None:  # fcl cannot measure to a half space: each shape's lowest point
+            world = np.asarray(poses, dtype=float)[self._obj_link] @ self._local
+            for k in range(self._n_link_objects):
+                i = int(self._obj_link[k])
+                if i in self._root_links:
+                    continue  # the root module stands on the floor
+                d = max(self._lowest[k](world[k]) - self.floor_z, 0.0)
+                if d < best[0]:
+                    best[0], best[1] = d, (i, self._floor_body)
         if best[1] is None:
             return None, None
         i, j = best[1]
-        return best[0], (self.links[i], self.links[j])
+        return best[0], (self.bodies[i], self.bodies[j])
 
     def colliding_links(self, poses: np.ndarray) -> set[LinkRef]:
-        return {r for c in self.contacts(poses) for r in (c.a, c.b)}
+        return {r for c in self.contacts(poses) for r in (c.a, c.b) if isinstance(r, LinkRef)}
+
+
+def _lowest_z(shape, T: np.ndarray) -> float:
+    """The lowest world z of a primitive shape whose own frame (its
+    T_link_shape applied) is at ``T`` in the world."""
+    from ._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+
+    c, R = T[:3, 3], T[:3, :3]
+    if isinstance(shape, SphereShape):
+        return float(c[2] - shape.radius)
+    if isinstance(shape, BoxShape):
+        h = np.asarray(shape.size) / 2
+        return float(c[2] - np.abs(R[2]) @ h)
+    if isinstance(shape, (CylinderShape, CapsuleShape)):
+        nz = R[2, 2]
+        ends = c[2] - abs(nz) * shape.length / 2
+        if isinstance(shape, CapsuleShape):
+            return float(ends - shape.radius)
+        return float(ends - shape.radius * np.sqrt(max(0.0, 1.0 - nz * nz)))
+    raise TypeError(f"no lowest point for {shape!r}")
+
+
+def floor_height(design: Design, meshes=None) -> float | None:
+    """The 'auto' floor: the lowest point of the first root module's root link
+    (its collision shapes, else its mesh) at the root's base pose; None
+    without modules."""
+    if not design.roots:
+        return None
+    root, T = design.roots[0]
+    T = np.asarray(T, dtype=float)
+    spec = design.type_of(root).links[0]
+    col = spec.collision
+    if isinstance(col, tuple) and col:
+        try:
+            return min(_lowest_z(s, T @ s.matrix) for s in col)
+        except TypeError:
+            pass
+    if spec.mesh:
+        from ._meshes import default_mesh_library
+
+        try:
+            v = (meshes or default_mesh_library()).load(spec.mesh).vertices.astype(float)
+            return float((v @ T[:3, :3].T + T[:3, 3])[:, 2].min())
+        except DesignerError:
+            return float(T[2, 3])
+    return float(T[2, 3])
 
 
 def collision_model_of(design: Design, meshes: "MeshLibrary | None" = None) -> CollisionModel:

@@ -25,6 +25,7 @@ import numpy as np
 
 from . import _se3
 from ._catalog import Catalog, ModuleType, builtin_catalog
+from ._environment import Environment, Floor, Obstacle
 from ._errors import EditError
 from ._tolerance import tol
 
@@ -116,6 +117,7 @@ class Design:
     roots: tuple[tuple[str, Matrix], ...] = ()  # (root module id, T_world_root)
     joint_values: tuple[tuple[str, tuple[float, ...]], ...] = ()
     catalog: Catalog = field(default_factory=builtin_catalog, compare=False, repr=False)
+    environment: Environment | None = None  # floor and obstacles (designer.core._environment)
 
     # ------------------------------------------------------------ lookups
     @cached_property
@@ -308,9 +310,9 @@ class Design:
 
     def _replace(self, **kw) -> "Design":
         new = dataclasses.replace(self, **kw)
-        if set(kw) <= {"joint_values"}:
+        if set(kw) <= {"joint_values", "environment"}:
             for name in self._STRUCTURAL_CACHE:
-                if name in self.__dict__:
+                if name in self.__dict__ and not (name == "_collision_model" and "environment" in kw):
                     new.__dict__[name] = self.__dict__[name]
         return new
 
@@ -421,6 +423,56 @@ class Design:
             joint_values=tuple((m, v) for m, v in self.joint_values if m not in gone),
         )
         return new
+
+    # ------------------------------------------------------- environment
+    @property
+    def env(self) -> Environment:
+        """The environment (empty if the design has none)."""
+        return self.environment if self.environment is not None else Environment()
+
+    def with_environment(self, environment: Environment | None) -> "Design":
+        return self._replace(environment=None if environment is None or environment.empty else environment)
+
+    def set_floor(self, z: float | str | None) -> "Design":
+        """A floor at height ``z`` (m), ``"auto"`` (under the first root module), or none."""
+        if z is None:
+            return self.with_environment(self.env.model_copy(update={"floor": None}))
+        try:
+            floor = Floor(z=z)
+        except ValueError as e:
+            raise EditError(f"floor: {e}") from None
+        return self.with_environment(Environment(floor=floor, obstacles=self.env.obstacles))
+
+    def add_obstacle(self, obstacle: Obstacle) -> "Design":
+        if any(o.name == obstacle.name for o in self.env.obstacles):
+            raise EditError(f"an obstacle named {obstacle.name!r} exists already")
+        return self.with_environment(Environment(floor=self.env.floor, obstacles=self.env.obstacles + (obstacle,)))
+
+    def _obstacle_index(self, name: str) -> int:
+        for i, o in enumerate(self.env.obstacles):
+            if o.name == name:
+                return i
+        names = ", ".join(o.name for o in self.env.obstacles[:12]) or "none"
+        raise EditError(f"unknown obstacle {name!r} (obstacles: {names})")
+
+    def replace_obstacle(self, name: str, **changes) -> "Design":
+        """The obstacle ``name`` with ``T_world=`` and/or ``shape=`` changed (validated)."""
+        i = self._obstacle_index(name)
+        old = self.env.obstacles[i]
+        try:
+            new = Obstacle.model_validate({**old.model_dump(), **{k: (v.model_dump() if hasattr(v, "model_dump")
+                                                                      else np.asarray(v).tolist() if k == "T_world" else v)
+                                                                   for k, v in changes.items()}})
+        except ValueError as e:
+            raise EditError(f"obstacle {name!r}: {e}") from None
+        obs = list(self.env.obstacles)
+        obs[i] = new
+        return self.with_environment(Environment(floor=self.env.floor, obstacles=tuple(obs)))
+
+    def remove_obstacle(self, name: str) -> "Design":
+        i = self._obstacle_index(name)
+        obs = self.env.obstacles[:i] + self.env.obstacles[i + 1:]
+        return self.with_environment(Environment(floor=self.env.floor, obstacles=obs))
 
     def set_root_pose(self, module_id: str, T_world_root) -> "Design":
         if module_id not in dict(self.roots):

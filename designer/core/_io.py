@@ -38,6 +38,7 @@ from ._catalog import (
     validation_lines,
 )
 from ._design import Connection, Design, Module, PortRef, as_matrix_tuple
+from ._environment import Environment
 from ._errors import EditError, FileFormatError, LoopClosureError
 from ._kinematics import _describe_error, closing_twists
 from ._limits import check_size, limits, parse_json, read_text
@@ -88,6 +89,8 @@ class DesignSection(_Strict):
     roots: list[RootModel] = Field(default_factory=list, max_length=limits.modules)
     joint_values: dict[str, list[float]] = Field(default_factory=dict, max_length=limits.modules)
     catalog: list[dict[str, Any]] = Field(default_factory=list, max_length=limits.catalog_types)
+    environment: Environment | None = Field(default=None, description=(
+        "The robot's surroundings: a floor and obstacles (designer.core._environment). Without it: none."))
 
 
 class DesignDocument(DesignSection):
@@ -118,6 +121,11 @@ def design_to_dict(design: Design, *, title: str | None = None, notes: str | Non
     out["joint_values"] = {m: list(v) for m, v in design.joint_values}
     if custom:
         out["catalog"] = custom
+    env = design.environment
+    if env is not None and not env.empty:
+        out["environment"] = env.model_dump(mode="json", exclude_defaults=True)
+        if env.floor is not None:
+            out["environment"]["floor"] = {"z": env.floor.z}
     return out
 
 
@@ -185,6 +193,12 @@ class _RigidFrames:
 
 
 def design_from_section(sec: DesignSection, source: str, catalog: Catalog | None = None) -> Design:
+    """The design a section describes (see _structure_from_section), with its environment."""
+    design = _structure_from_section(sec, source, catalog)
+    return design.with_environment(sec.environment) if sec.environment is not None else design
+
+
+def _structure_from_section(sec: DesignSection, source: str, catalog: Catalog | None = None) -> Design:
     """The design a section describes, with every check the editor makes.
 
     A file can never hold a design the editor would refuse: each connection

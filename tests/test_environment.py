@@ -1,0 +1,116 @@
+"""The floor and obstacles: in the file, in every collision check, in the workspace."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from designer.core import EditError, FileFormatError, aim_document, dumps, load, model_of, sample_workspace
+from designer.core._collision import collision_model_of, collisions
+from designer.core._environment import Environment, Obstacle, ObstacleRef
+from designer.examples import fig4_chain
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def box(name, size, at, rz=0.0):
+    c, s = np.cos(rz), np.sin(rz)
+    T = [[c, -s, 0, at[0]], [s, c, 0, at[1]], [0, 0, 1, at[2]], [0, 0, 0, 1]]
+    return Obstacle.model_validate({"name": name, "shape": {"type": "box", "size": list(size)}, "T_world": T})
+
+
+def test_old_files_have_no_floor_and_a_new_floor_sits_under_the_root_module():
+    d = load(ROOT / "examples" / "fig4_two_chain.json")
+    assert d.environment is None and collision_model_of(d).floor_z is None
+    d = d.set_floor("auto")
+    assert collision_model_of(d).floor_z == pytest.approx(-0.025)  # the bottom face of m1's base prism
+    assert collisions(d) == []  # it rests on the floor: no contact counts
+    clearance, pair = collision_model_of(d).min_clearance(model_of(d).fk(d.q_vector()))
+    assert clearance is not None and clearance >= 0.0
+
+
+def test_the_six_chain_at_a_random_pose_reports_its_floor_contacts_by_link():
+    from designer.core._meshes import default_mesh_library
+
+    d = load(ROOT / "examples" / "fig4_six_chain.json").set_floor("auto")
+    lim = d.axis_limits()
+    q = np.random.default_rng(3).uniform(lim[:, 0], lim[:, 1])  # "Random pose" in the page
+    found = {c.a: c for c in collisions(d, q) if c.b == ObstacleRef("floor")}
+    assert len(found) >= 3
+    for c in found.values():
+        assert c.as_dict(d)["b"] == {"obstacle": "floor"} and "and the floor" in c.describe(d)
+    # Independently: the lowest vertex of each link's mesh at that pose.
+    model, meshes = model_of(d), default_mesh_library()
+    P = model.fk(q)
+    for i, ref in enumerate(model.links):
+        v = meshes.load(d.type_of(ref.module).links[ref.index].mesh).vertices.astype(float)
+        lowest = float((v @ P[i][:3, :3].T + P[i][:3, 3])[:, 2].min())
+        if lowest < -0.025 - 0.003:
+            assert ref in found, (ref, lowest)  # 3 mm below the floor: reported
+        if lowest > -0.025 + 0.003:
+            assert ref not in found, (ref, lowest)  # 3 mm above it: not
+
+
+def test_an_obstacle_collides_like_a_link_and_is_named():
+    d = fig4_chain(1).add_obstacle(box("pillar", (0.04, 0.04, 0.3), (0.12, 0.0, 0.06)))
+    found = collisions(d)
+    assert found and all(c.b == ObstacleRef("pillar") for c in found)
+    assert "obstacle 'pillar'" in found[0].describe(d)
+    moved = d.replace_obstacle("pillar", T_world=np.eye(4) + np.array([[0, 0, 0, 1.0]] + [[0, 0, 0, 0]] * 3))
+    assert collisions(moved) == [] and moved != d
+    assert collisions(moved.remove_obstacle("pillar")) == []
+
+
+def test_an_obstacle_across_the_links_path_makes_the_workspace_smaller():
+    d = fig4_chain(1).set_floor("auto")
+    model = model_of(d)
+    leaf = model.labels.index("L4")
+    free = sample_workspace(model, leaf, 3000, rng=5, collision_model=collision_model_of(d))
+    walled = d.add_obstacle(box("wall", (0.02, 0.6, 0.6), (0.16, 0.0, 0.2)))
+    blocked = sample_workspace(model, leaf, 3000, rng=5, collision_model=collision_model_of(walled))
+    assert blocked.n_colliding > free.n_colliding
+    assert blocked.n_points < free.n_points
+    assert blocked.hull_volume < free.hull_volume
+    print(f"\nworkspace of L4 (3000 samples): floor only {free.n_points} points, hull {free.hull_volume * 1e6:.0f} cm3;"
+          f" with the wall {blocked.n_points} points, hull {blocked.hull_volume * 1e6:.0f} cm3")
+
+
+def test_the_environment_round_trips_through_design_and_aim_files():
+    d = fig4_chain(1).set_floor(-0.03).add_obstacle(box("table", (0.4, 0.3, 0.02), (0.25, 0, 0.1), 0.3))
+    text = dumps(aim_document(d))
+    assert json.loads(text)["design"]["environment"]["floor"] == {"z": -0.03}
+    again = load(text.encode(), "d.aim.json")
+    assert again == d and again.environment == d.environment
+    d2 = fig4_chain(1).set_floor("auto")
+    assert load(dumps(aim_document(d2)).encode(), "x").environment.floor.z == "auto"
+
+
+@pytest.mark.parametrize("env, where", [
+    ({"obstacles": [{"name": "a", "shape": {"type": "box", "size": [0.1, -1, 0.1]}}]},
+     "environment.obstacles.0.shape.box.size"),
+    ({"obstacles": [{"name": "a/b", "shape": {"type": "sphere", "radius": 0.1}}]}, "environment.obstacles.0.name"),
+    ({"obstacles": [{"name": "a", "shape": {"type": "sphere", "radius": 0.1}},
+                    {"name": "a", "shape": {"type": "sphere", "radius": 0.2}}]}, "obstacle names repeat"),
+    ({"floor": {"z": "high"}}, "environment.floor.z"),
+    ({"obstacles": [{"name": "a", "shape": {"type": "sphere", "radius": 0.1}, "T_world": [[2, 0, 0, 0]] * 4}]},
+     "environment.obstacles.0.T_world"),
+])
+def test_a_bad_environment_is_refused_saying_where(env, where):
+    doc = json.loads((ROOT / "examples" / "fig4_two_chain.json").read_text())
+    doc["environment"] = env
+    with pytest.raises(FileFormatError) as e:
+        load(json.dumps(doc).encode(), "bad.json")
+    assert where in str(e.value)
+
+
+def test_obstacle_edits_refuse_what_cannot_be():
+    d = fig4_chain(1).add_obstacle(box("a", (0.1, 0.1, 0.1), (1, 0, 0)))
+    with pytest.raises(EditError, match="an obstacle named 'a' exists already"):
+        d.add_obstacle(box("a", (0.1, 0.1, 0.1), (2, 0, 0)))
+    with pytest.raises(EditError, match="unknown obstacle 'b'"):
+        d.remove_obstacle("b")
+    with pytest.raises(EditError, match="T_world is not a rigid"):
+        d.replace_obstacle("a", T_world=np.full((4, 4), 2.0))
+    assert d.remove_obstacle("a").environment is None  # nothing left: no environment section
+    assert Environment().empty
