@@ -112,19 +112,24 @@ def cmd_validate(a) -> int:
     return 0
 
 
+def _with_q(d, path: str):
+    """The design at the joint values of a --q file ({axis name: radians})."""
+    data, source = _load_json(Path(path))
+    if not isinstance(data, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                             for v in data.values()):
+        raise FileFormatError(f"{source}: expected a JSON object mapping joint-axis names to radians")
+    try:
+        return d.set_joint_values(data)
+    except DesignerError as e:
+        raise DesignerError(f"{source}: {e}") from None
+
+
 def cmd_fk(a) -> int:
     from .core import model_of
 
     d = _load(a.file, a.catalog)
     if a.q:
-        data, source = _load_json(Path(a.q))
-        if not isinstance(data, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                 for v in data.values()):
-            raise FileFormatError(f"{source}: expected a JSON object mapping joint-axis names to radians")
-        try:
-            d = d.set_joint_values(data)
-        except DesignerError as e:
-            raise DesignerError(f"{source}: {e}") from None
+        d = _with_q(d, a.q)
     model = model_of(d)
     poses = model.fk(d.q_vector())
     out = {
@@ -291,6 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--design", metavar="FILE", help="open this design instead of the embedded default")
     sp.add_argument("--autosave", metavar="PATH", help="autosave file (default: ~/.local/state/modular-designer/autosave.json)")
     sp.add_argument("--examples", metavar="DIR", help="folder of example designs to offer")
+    from ._cli_physics import register as physics_commands
+
+    physics_commands(add)
     return p
 
 

@@ -37,6 +37,7 @@ from ._kinematics import (
     model_of,
     solve_closure,
 )
+from ._mjcf import MjcfExport, MjcfExportError, export_mjcf
 from ._statics import (
     gravity_torques,
     load_ratios,
@@ -57,5 +58,6 @@ __all__ = [
     "parse_module_type", "repeated_pattern", "solve_closure", "tol",
     "body_jacobian", "link_manipulability", "manipulability", "point_jacobian", "space_jacobian",
     "IKResult", "solve_ik", "Workspace", "sample_workspace", "write_ply", "CutConnection", "UrdfExport", "export_urdf",
+    "MjcfExport", "MjcfExportError", "export_mjcf",
     "gravity_torques", "load_ratios", "statics_summary", "total_mass", "worst_load",
 ]
