@@ -186,6 +186,45 @@ def cmd_export_urdf(a) -> int:
     return 0
 
 
+def cmd_export_mjcf(a) -> int:
+    from .core._mjcf import export_mjcf
+
+    d = _load(a.file, a.catalog)
+    out = Path(a.output)
+    copied: list[Path] = []
+    if a.mesh_dir:
+        res = export_mjcf(d, mesh_dir=a.mesh_dir)
+    else:
+        # As export-urdf: the meshes are copied beside the XML (meshes/),
+        # each taken from where it lies in the trusted folders.
+        import shutil
+
+        library = _meshes(a.catalog)
+        folder = out.resolve().parent / "meshes"
+        chosen: dict[str, Path] = {}
+
+        def filename(name: str) -> str:
+            try:
+                chosen[name] = library.path(name)
+            except DesignerError as e:
+                raise DesignerError(f"{a.file}: {e} (pass --mesh-dir DIR to name the meshes' folder yourself)") from None
+            return f"meshes/{name}"
+
+        res = export_mjcf(d, mesh_filename=filename)
+        for name, src in sorted(chosen.items()):
+            dst = folder / name
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+            copied.append(dst)
+    out.write_text(res.xml)
+    print(f"wrote {a.output}" + (f" and {len(copied)} meshes in {out.parent / 'meshes'}/" if copied else ""))
+    for cut in res.cut_connections:
+        print(f"note: {cut.describe().replace('; cut', '; kept as a weld equality')}", file=sys.stderr)
+    for note in res.notes:
+        print(f"note: {note}", file=sys.stderr)
+    return 0
+
+
 def cmd_workspace(a) -> int:
     from .core import model_of
     from .core._workspace import sample_workspace, write_ply
@@ -274,6 +313,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("export-urdf", cmd_export_urdf, "export the design as URDF (loops cut at a connector)")
     sp.add_argument("-o", "--output", required=True, metavar="OUT.urdf")
     sp.add_argument("--mesh-dir", help="folder the URDF names for its meshes, copying nothing (default: the meshes "
+                                       "are copied into meshes/ beside OUT and named from there)")
+    sp = add("export-mjcf", cmd_export_mjcf, "export the design as MJCF for MuJoCo (loops kept as weld equalities)")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT.xml")
+    sp.add_argument("--mesh-dir", help="folder the MJCF names for its meshes, copying nothing (default: the meshes "
                                        "are copied into meshes/ beside OUT and named from there)")
     sp = add("workspace", cmd_workspace, "sample the reachable positions of an end-effector")
     sp.add_argument("--samples", type=_positive_int, required=True)
