@@ -26,7 +26,7 @@ from ..examples import default_design
 from ..session import Change, Session
 from ._events import EventWorker, PageEvent, merge_slider_runs
 from ._guard import AccessPolicy, guarded_server
-from ._panel import ClientPanel, collisions_markdown
+from ._panel import ClientPanel, collisions_markdown, load_chart_svg, physics_markdown
 from ._scene import SceneView
 
 # A browser may close while its panel is being built or refreshed; viser says
@@ -245,10 +245,12 @@ class DesignerApp:
             moved = change.moved_axes()
             only = None if moved is None else set(moved)
             text = collisions_markdown(change.design, contacts, self._unchecked(change.design))
+            physics = self.physics_views(change.design, contacts)
             for panel in list(self._panels.values()):
                 try:
                     panel.refresh(structure=structure, only_axes=only)
                     panel.show_collisions(text)
+                    panel.show_physics(*physics)
                 except Exception as e:  # noqa: BLE001
                     problems.append(f"a page failed to show the change ({type(e).__name__}: {e})")
         for p in problems:
@@ -268,6 +270,18 @@ class DesignerApp:
             return collision_model_of(design, self.meshes).unchecked_types
         except Exception:  # noqa: BLE001
             return ()
+
+    def physics_views(self, design: Design | None = None, contacts: list | None = None) -> tuple[str, str]:
+        """(Physics markdown, load chart SVG) of the design at its pose."""
+        from ..core._statics import statics_summary
+
+        design = design if design is not None else self.session.design
+        contacts = contacts if contacts is not None else self._contacts(design)
+        try:
+            summary = statics_summary(design) if design.modules else None
+        except Exception as e:  # noqa: BLE001 - a failing view is reported, not fatal
+            return physics_markdown(design, None, len(contacts), f"{type(e).__name__}: {e}"), ""
+        return physics_markdown(design, summary, len(contacts)), load_chart_svg(summary)
 
     def collisions_text(self) -> str:
         d = self.session.design

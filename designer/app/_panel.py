@@ -50,6 +50,83 @@ def metrics_markdown(m: dict) -> str:
 
 
 COLLISIONS_SHOWN = 6
+WORST_SAMPLES = 2000
+CHART_AXES = 36
+
+
+def physics_markdown(design: Design, summary: dict | None, n_contacts: int, error: str | None = None) -> str:
+    if error:
+        return f"**Physics**: could not be computed ({error})"
+    if not design.modules or summary is None:
+        return "**Physics**: the design is empty."
+    lines = [f"**Mass**: {summary['mass_kg']:.3f} kg"]
+    worst, ratio = summary["worst_axis"], summary["max_load_ratio"]
+    if worst is None:
+        lines.append("**Load**: no joint axis gives a torque limit.")
+    else:
+        over = [a for a, r in summary["load_ratio"].items() if r is not None and r > 1]
+        verdict = "it cannot hold this pose" if over else "it holds this pose"
+        lines.append(f"**Worst axis**: {worst}, {ratio * 100:.0f} % of its torque limit "
+                     f"({summary['gravity_torques'][worst]:+.3f} N m); {verdict}"
+                     + (f" ({len(over)} axes over their limit)" if over else ""))
+    lines.append(f"**Collisions**: {n_contacts or 'none'}")
+    return "\n\n".join(lines)
+
+
+def _ratio_color(r: float) -> str:
+    if r >= 1.0:
+        return "#d62728"
+    if r >= 0.8:
+        return "#ff7f0e"
+    if r >= 0.5:
+        return "#e6c229"
+    return "#2ca02c"
+
+
+def load_chart_svg(summary: dict | None) -> str:
+    """Bars of |tau| / tau_max per axis (the largest first when there are
+    many), coloured by how close each is to its limit; a line at 100 %."""
+    if not summary:
+        return ""
+    items = [(a, r) for a, r in summary["load_ratio"].items() if r is not None]
+    if not items:
+        return ""
+    note = ""
+    if len(items) > CHART_AXES:
+        note = f"the {CHART_AXES} most loaded of {len(items)} axes"
+        items = sorted(items, key=lambda x: -x[1])[:CHART_AXES]
+    top = max(1.2, max(r for _, r in items) * 1.05)
+    bar, gap, left, h = 14, 4, 70, 18 * len(items) + 30
+    width = 320
+    scale = (width - left - 10) / top
+    rows = []
+    for k, (a, r) in enumerate(items):
+        y = 10 + k * (bar + gap)
+        w = max(1.0, min(r, top) * scale)
+        rows.append(f'<text x="{left - 4}" y="{y + bar - 3}" text-anchor="end" font-size="11">{a}</text>'
+                    f'<rect x="{left}" y="{y}" width="{w:.1f}" height="{bar}" fill="{_ratio_color(r)}"/>'
+                    f'<text x="{left + w + 3:.1f}" y="{y + bar - 3}" font-size="10">{r * 100:.0f}%</text>')
+    x1 = left + scale
+    rows.append(f'<line x1="{x1:.1f}" y1="4" x2="{x1:.1f}" y2="{h - 14}" stroke="#444" stroke-dasharray="3,2"/>'
+                f'<text x="{x1:.1f}" y="{h - 2}" text-anchor="middle" font-size="10">100% of the limit</text>')
+    head = f'<div style="font-size:11px">Load ratio |tau| / tau_max{" (" + note + ")" if note else ""}</div>'
+    return (f'{head}<svg class="load-chart" xmlns="http://www.w3.org/2000/svg" width="{width}" height="{h}" '
+            f'viewBox="0 0 {width} {h}">{"".join(rows)}</svg>')
+
+
+def worst_case_markdown(design: Design, result: dict | None, error: str | None, now: Design) -> str:
+    if error:
+        return f"Worst case: could not be sampled ({error})"
+    if result is None or result.get("max_load_ratio") is None:
+        return "Worst case: no joint axis gives a torque limit (or no collision-free sample)."
+    stale = "" if (now.modules, now.connections) == (design.modules, design.connections) else \
+        " (for the design as it was when you pressed the button)"
+    skipped = result.get("n_colliding")
+    pose = ", ".join(f"{a} {np.degrees(v):.0f} deg" for a, v in list(result["pose"].items())[:12])
+    return (f"**Worst case{stale}**: {result['axis']} at {result['max_load_ratio'] * 100:.0f} % of its limit "
+            f"({result['torque_nm']:+.3f} N m) over {result['n_evaluated']} poses"
+            + (f" ({skipped} colliding ones skipped)" if skipped else "") + f".\n\nPose: {pose}"
+            + (" ..." if len(result["pose"]) > 12 else ""))
 
 
 def collisions_markdown(design: Design, contacts, unchecked: tuple[str, ...] = ()) -> str:
@@ -78,6 +155,7 @@ class ClientPanel:
         self._modal = None
         self._acks = 0
         self._mark = 0
+        self._worst_running = False
         self._epoch = app._epoch
         self._build()
 
@@ -118,6 +196,12 @@ class ClientPanel:
             self.graph_html = gui.add_html("")
         with tabs.add_tab("Metrics", icon=viser.Icon.CHART_BAR):
             self.metrics_md = gui.add_markdown("")
+        with tabs.add_tab("Physics", icon=viser.Icon.WEIGHT):
+            self.physics_md = gui.add_markdown("")
+            self.load_chart = gui.add_html("")
+            self.worst_btn = gui.add_button("Worst case over the workspace",
+                                            hint=f"Sample {WORST_SAMPLES} collision-free poses for the largest load ratio")
+            self.worst_md = gui.add_markdown("")
         with tabs.add_tab("Files", icon=viser.Icon.FILES):
             self.dl_aim = gui.add_button("Download AIM JSON")
             self.dl_design = gui.add_button("Download design JSON")
@@ -155,7 +239,9 @@ class ClientPanel:
 
         upload.on_upload(record_upload)
         on(self.example_btn, self._open_example)
+        on(self.worst_btn, self._start_worst_case)
         self.refresh(structure=True)
+        self.show_physics(*app.physics_views())
         self.acknowledge(0)  # the panel is complete (messages to a page arrive in order)
 
     def _port_options(self, type_name: str) -> tuple[str, ...]:
@@ -492,6 +578,40 @@ class ClientPanel:
             v = float(q[i])
             if abs(h.value - v) > 1e-6 and not pending(cid, key):
                 h.value = v
+
+    def show_physics(self, text: str, chart: str) -> None:
+        with self._lock:
+            if self.physics_md.content != text:
+                self.physics_md.content = text
+            if self.load_chart.content != chart:
+                self.load_chart.content = chart
+
+    def _start_worst_case(self) -> None:
+        """Sample the workspace for the worst load in the background; the page
+        stays usable and shows the result when it is there."""
+        if self._worst_running:
+            self.message("the worst case is being sampled already", error=True)
+            return
+        from ..core._statics import worst_load
+
+        design = self.app.session.design
+        self._worst_running = True
+        self.worst_md.content = f"Sampling {WORST_SAMPLES} collision-free poses..."
+        app, cid = self.app, self.client.client_id
+
+        def work():
+            try:
+                result, err = worst_load(design, WORST_SAMPLES, rng=0, collision_free=True), None
+            except Exception as e:  # noqa: BLE001 - shown in the page
+                result, err = None, f"{type(e).__name__}: {e}"
+            app.events.submit(PageEvent("action", cid, run=lambda: self._show_worst_case(design, result, err),
+                                        acknowledge=False))
+
+        threading.Thread(target=work, name="worst-case", daemon=True).start()
+
+    def _show_worst_case(self, design, result, err) -> None:
+        self._worst_running = False
+        self.worst_md.content = worst_case_markdown(design, result, err, self.app.session.design)
 
     def show_collisions(self, text: str) -> None:
         with self._lock:
