@@ -6,6 +6,8 @@
     designer validate FILE
     designer fk FILE [--q VALUES.json]
     designer export-urdf FILE -o OUT.urdf
+    designer export-mjcf FILE -o OUT.xml
+    designer check FILE [--q VALUES.json]
     designer workspace FILE --samples N [--tool LINK] [-o cloud.ply]
     designer serve [--host H] [--port P] [--design FILE] [--autosave PATH] [--token T] [--allow-origin O]
 
@@ -181,6 +183,14 @@ def cmd_export_urdf(a) -> int:
             copied.append(dst)
     out.write_text(res.xml)
     print(f"wrote {a.output}" + (f" and {len(copied)} meshes in {out.parent / 'meshes'}/" if copied else ""))
+    from .core._urdf import export_environment_urdf
+
+    env = export_environment_urdf(d)
+    if env is not None:  # the floor and obstacles: a URDF of their own beside the robot's
+        (out.parent / "environment.urdf").write_text(env[0])
+        print(f"wrote {out.parent / 'environment.urdf'} (the floor and obstacles)")
+        for n in env[1]:
+            print(f"note: {n}", file=sys.stderr)
     for cut in res.cut_connections:
         print(f"note: {cut}", file=sys.stderr)
     return 0

@@ -114,3 +114,39 @@ def test_obstacle_edits_refuse_what_cannot_be():
         d.replace_obstacle("a", T_world=np.full((4, 4), 2.0))
     assert d.remove_obstacle("a").environment is None  # nothing left: no environment section
     assert Environment().empty
+
+
+def test_mujoco_loads_the_exported_floor_and_obstacles_and_feels_them(tmp_path):
+    import mujoco
+
+    from designer.core._mjcf import export_mjcf
+
+    wall = box("wall", (0.02, 0.6, 0.6), (0.16, 0.0, 0.2), 0.2)
+    d = fig4_chain(1).set_floor("auto").add_obstacle(wall)
+    ex = export_mjcf(d, mesh_dir=str(ROOT / "static_meshes"))
+    m = mujoco.MjModel.from_xml_string(ex.xml)
+    data = mujoco.MjData(m)
+    floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    w = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle_wall")
+    assert floor >= 0 and w >= 0 and m.geom_type[floor] == mujoco.mjtGeom.mjGEOM_PLANE
+    mujoco.mj_forward(m, data)
+    assert data.geom_xpos[floor][2] == pytest.approx(-0.025)
+    assert np.allclose(data.geom_xpos[w], wall.matrix[:3, 3]) and np.allclose(data.geom_xmat[w].reshape(3, 3),
+                                                                               wall.matrix[:3, :3])
+    assert np.allclose(m.geom_size[w], [0.01, 0.3, 0.3])
+
+
+def test_the_urdf_export_writes_the_surroundings_beside_the_robot(tmp_path):
+    import yourdfpy
+
+    from designer.cli import main
+
+    wall = box("wall", (0.02, 0.6, 0.6), (0.16, 0.0, 0.2), 0.2)
+    d = fig4_chain(1).set_floor("auto").add_obstacle(wall)
+    src = tmp_path / "d.json"
+    src.write_text(dumps(aim_document(d)))
+    assert main(["export-urdf", str(src), "-o", str(tmp_path / "out" / "robot.urdf")]) == 0
+    env = yourdfpy.URDF.load(str(tmp_path / "out" / "environment.urdf"))
+    assert set(env.link_map) == {"world", "floor", "obstacle_wall"}
+    assert np.allclose(env.get_transform("obstacle_wall", "world"), wall.matrix, atol=1e-9)
+    assert env.get_transform("floor", "world")[2, 3] == pytest.approx(-0.025 - 0.005)

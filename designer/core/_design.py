@@ -306,7 +306,7 @@ class Design:
     # Derived values that depend on structure only (modules, connections,
     # roots, catalog), not on joint values: a joint move keeps them.
     _STRUCTURAL_CACHE = ("_by_id", "_port_use", "molecules", "layout", "root_poses", "_kinematic_model",
-                         "_collision_model")
+                         "_collision_model", "_mass_model")
 
     def _replace(self, **kw) -> "Design":
         new = dataclasses.replace(self, **kw)

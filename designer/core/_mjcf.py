@@ -135,6 +135,29 @@ def _shape_geom(shape) -> tuple[str, list[float]]:
     raise TypeError(f"unknown collision shape {shape!r}")
 
 
+def environment_geoms(design: Design, notes: list[str] | None = None) -> list[str]:
+    """The design's floor (a plane) and obstacles (static geoms of the world
+    body, translucent), so a simulated robot meets the same surroundings."""
+    from ._collision import floor_height
+
+    env = design.env
+    out = []
+    if env.floor is not None:
+        z = env.floor.z if env.floor.z != "auto" else floor_height(design)
+        if z is not None:
+            out.append(f'    <geom name="floor" type="plane" size="0 0 0.05" pos="0 0 {_num(float(z))}" '
+                       'rgba="0.8 0.8 0.8 1"/>')
+    for ob in env.obstacles:
+        kind, size = _shape_geom(ob.shape)
+        out.append(f'    <geom name={quoteattr("obstacle_" + ob.name)} type="{kind}" size="{_vec(size)}"'
+                   f'{_pose_attrs(ob.matrix)} rgba="0.9 0.5 0.2 0.4"/>')
+    if out and notes is not None:
+        notes.append(f"the environment is exported as static world geoms ({len(out)}: "
+                     + ", ".join((["floor plane"] if env.floor is not None else []) + [o.name for o in env.obstacles])
+                     + ")")
+    return out
+
+
 def export_mjcf(
     design: Design,
     *,
@@ -291,6 +314,7 @@ def export_mjcf(
             out.append(f"    <mesh name={quoteattr(name)} file={quoteattr(file_of(mesh))}/>")
         out.append("  </asset>")
     out.append("  <worldbody>")
+    out += environment_geoms(design, notes)
     out += body_xml
     out.append("  </worldbody>")
     if excludes:

@@ -399,3 +399,53 @@ def mesh_filename_handler(mesh_dir: str | os.PathLike):
         return os.path.join(mesh_dir, os.path.basename(fname))
 
     return handler
+
+
+def export_environment_urdf(design: Design, robot_name: str = "environment") -> tuple[str, list[str]] | None:
+    """The design's floor and obstacles as a URDF of fixed links (``environment.urdf``
+    beside the robot's), or None without an environment; with notes on what
+    URDF cannot say (a capsule becomes the cylinder around it)."""
+    from ._collision import floor_height
+    from ._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+
+    env = design.env
+    if env.empty:
+        return None
+    notes: list[str] = []
+    links = ['  <link name="world"/>']
+    joints = []
+
+    def geometry(shape) -> str:
+        if isinstance(shape, BoxShape):
+            return f'<box size="{_vec(shape.size)}"/>'
+        if isinstance(shape, SphereShape):
+            return f'<sphere radius="{_vec([shape.radius])}"/>'
+        if isinstance(shape, CylinderShape):
+            return f'<cylinder radius="{_vec([shape.radius])}" length="{_vec([shape.length])}"/>'
+        if isinstance(shape, CapsuleShape):
+            return f'<cylinder radius="{_vec([shape.radius])}" length="{_vec([shape.length + 2 * shape.radius])}"/>'
+        raise TypeError(f"unknown shape {shape!r}")
+
+    def add(name: str, shape, T: np.ndarray, rgba: str) -> None:
+        g = geometry(shape)
+        links.append(f'  <link name="{name}">\n'
+                     f'    <visual>{_origin(np.eye(4))}<geometry>{g}</geometry>'
+                     f'<material name="{name}_color"><color rgba="{rgba}"/></material></visual>\n'
+                     f'    <collision>{_origin(np.eye(4))}<geometry>{g}</geometry></collision>\n  </link>')
+        joints.append(f'  <joint name="world_to_{name}" type="fixed"><parent link="world"/><child link="{name}"/>'
+                      f'{_origin(T)}</joint>')
+
+    if env.floor is not None:
+        z = env.floor.z if env.floor.z != "auto" else floor_height(design)
+        if z is not None:
+            T = np.eye(4)
+            T[2, 3] = float(z) - 0.005
+            add("floor", BoxShape(type="box", size=(10.0, 10.0, 0.01)), T, "0.8 0.8 0.8 1")
+            notes.append("the floor is a 10 m x 10 m slab, 1 cm thick, its top at the floor's height (URDF has no plane)")
+    for ob in env.obstacles:
+        if isinstance(ob.shape, CapsuleShape):
+            notes.append(f"obstacle {ob.name!r} is a capsule, which URDF cannot describe: written as the cylinder around it")
+        add(f"obstacle_{ob.name}", ob.shape, ob.matrix, "0.9 0.5 0.2 0.4")
+    xml = "\n".join(['<?xml version="1.0"?>', _comment("The robot's surroundings, exported by Modular Designer."),
+                     f'<robot name="{robot_name}">', *links, *joints, "</robot>", ""])
+    return xml, notes
