@@ -170,16 +170,18 @@ class Session:
             if after == before and after.catalog is before.catalog:
                 return before
             now = time.monotonic()
-            # A drag: moves of the same axes, each within a second of the last.
-            coalesce = (coalesce and kind == "pose" and self._coalesce_pose and bool(self._undo)
-                        and self._last_pose is not None and self._last_pose[0] == axes
+            # A drag: moves of the same axes (or the same obstacle), each within
+            # a second of the last, are one undo step.
+            draggable = kind in ("pose", "environment") and bool(axes)
+            coalesce = (coalesce and draggable and self._coalesce_pose and bool(self._undo)
+                        and self._last_pose is not None and self._last_pose[0] == (kind, axes)
                         and now - self._last_pose[1] < self.drag_gap)
             if not coalesce:
                 self._undo.append((before, description))
                 del self._undo[: max(0, len(self._undo) - self._history_limit)]
             self._redo.clear()
-            self._coalesce_pose = kind == "pose"
-            self._last_pose = (axes, now) if kind == "pose" else None
+            self._coalesce_pose = draggable
+            self._last_pose = ((kind, axes), now) if draggable else None
             self._design = after
             self._changed(Change(after, kind, description, origin, axes, before))
             return after
@@ -193,7 +195,7 @@ class Session:
             except Exception as e:  # a view's bug must not lose or half-apply the edit
                 self._warn(f"a view failed to show the change ({type(e).__name__}: {e})")
         try:
-            self._schedule_save(immediate=change.kind != "pose")
+            self._schedule_save(immediate=change.kind == "structure")
         except OSError as e:
             self._warn(f"autosave to {self.autosave_path} failed: {e.strerror or e}; the design is kept in memory")
 
@@ -255,6 +257,28 @@ class Session:
             return d.with_q_vector(q)
 
         return self.apply(edit, "random pose", kind="pose", coalesce=False)
+
+    # ------------------------------------------------------ environment
+    def set_floor(self, z) -> Design:
+        """A floor at height ``z`` (m), ``"auto"`` (under the root module) or None (no floor)."""
+        what = "remove the floor" if z is None else ("floor under the root module" if z == "auto" else f"floor at {z} m")
+        return self.apply(lambda d: d.set_floor(z), what, kind="environment")
+
+    def add_obstacle(self, obstacle) -> Design:
+        return self.apply(lambda d: d.add_obstacle(obstacle), f"add obstacle {obstacle.name}", kind="environment")
+
+    def move_obstacle(self, name: str, T_world, *, origin: object = None) -> Design:
+        """Move an obstacle (moves of one obstacle in quick succession are one undo step)."""
+        T = np.asarray(T_world, dtype=float)
+        return self.apply(lambda d: d.replace_obstacle(name, T_world=T), f"move obstacle {name}", kind="environment",
+                          origin=origin, axes=(f"obstacle:{name}",))
+
+    def reshape_obstacle(self, name: str, shape) -> Design:
+        return self.apply(lambda d: d.replace_obstacle(name, shape=shape), f"resize obstacle {name}", kind="environment",
+                          axes=(f"obstacle-shape:{name}",))
+
+    def remove_obstacle(self, name: str) -> Design:
+        return self.apply(lambda d: d.remove_obstacle(name), f"remove obstacle {name}", kind="environment")
 
     def replace(self, design: Design, description: str) -> Design:
         """Install a whole new design (open a file or an example); undoable."""

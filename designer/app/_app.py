@@ -136,7 +136,7 @@ class DesignerApp:
                 if run[0].kind == "slider":
                     self._apply_sliders(run)
                 else:
-                    self._apply_one(run[0])
+                    self._apply_one(run[-1])  # a run of drags of one handle: the newest
             acks = Counter(ev.client_id for ev in run if ev.acknowledge)
             if acks:
                 self._epoch += 1
@@ -166,7 +166,7 @@ class DesignerApp:
         elif "module_click" in ev.extra:
             panel.on_module_click(ev.extra["module_click"])
         elif ev.run is not None:
-            panel._run(ev.run)
+            ev.run() if ev.kind == "drag" else panel._run(ev.run)
 
     def _apply_sliders(self, run: list[PageEvent]) -> None:
         """Apply a run of slider moves as one edit: the newest value of each
@@ -230,13 +230,15 @@ class DesignerApp:
         """Show a change in every view (called with the session lock held, in
         the thread that made the edit). Each view is isolated: one failing is
         reported and the others still show the new design."""
-        structure = change.kind != "pose"
+        structure = change.kind == "structure"
         problems: list[str] = []
         contacts = self._contacts(change.design, problems)
         with self.server.atomic():
             try:
                 if structure:
                     self.scene.sync(change.design, self.session.poses())
+                elif change.kind == "environment":
+                    self.scene.sync_environment(change.design)
                 else:
                     self.scene.set_poses(change.design, self.session.poses())
                 self.scene.show_collisions({r for c in contacts for r in (c.a, c.b)})
@@ -251,6 +253,8 @@ class DesignerApp:
                     panel.refresh(structure=structure, only_axes=only)
                     panel.show_collisions(text)
                     panel.show_physics(*physics)
+                    if change.kind != "pose":
+                        panel.show_environment()
                 except Exception as e:  # noqa: BLE001
                     problems.append(f"a page failed to show the change ({type(e).__name__}: {e})")
         for p in problems:

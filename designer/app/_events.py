@@ -29,7 +29,7 @@ from typing import Any, Callable, Sequence
 class PageEvent:
     """One thing a browser did (or a connect/disconnect)."""
 
-    kind: str  # "slider", "action", "connect", "disconnect"
+    kind: str  # "slider", "drag" (a transform handle), "action", "connect", "disconnect"
     client_id: int
     run: Callable[[], Any] | None = None  # "action": what to do
     key: Any = None  # "slider": which slider
@@ -65,7 +65,7 @@ class EventWorker:
             if self._stopped:
                 return
             self._queue.append(event)
-            if event.kind == "slider":
+            if event.kind in ("slider", "drag"):
                 k = (event.client_id, event.key)
                 self._pending[k] = self._pending.get(k, 0) + 1
             self._cond.notify()
@@ -117,7 +117,7 @@ class EventWorker:
                     self._queue.clear()
                     # Taken events are no longer pending: the handler applies them now.
                     for ev in batch:
-                        if ev.kind == "slider":
+                        if ev.kind in ("slider", "drag"):
                             k = (ev.client_id, ev.key)
                             n = self._pending.get(k, 0) - 1
                             if n > 0:
@@ -164,11 +164,16 @@ class EventWorker:
 def merge_slider_runs(batch: Sequence[PageEvent]) -> list[list[PageEvent]]:
     """Split a batch into runs: each non-slider event alone, consecutive
     slider events together (applied as one edit, the newest value of each
-    slider winning)."""
+    slider winning), and consecutive drags of one handle by one page as the
+    newest of them (acknowledged for all)."""
     runs: list[list[PageEvent]] = []
     for ev in batch:
-        if ev.kind == "slider" and runs and runs[-1][0].kind == "slider":
-            runs[-1].append(ev)
+        last = runs[-1] if runs else None
+        if ev.kind == "slider" and last and last[0].kind == "slider":
+            last.append(ev)
+        elif ev.kind == "drag" and last and last[-1].kind == "drag" and \
+                (last[-1].client_id, last[-1].key) == (ev.client_id, ev.key):
+            last.append(ev)  # only the newest is applied
         else:
             runs.append([ev])
     return runs

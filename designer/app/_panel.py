@@ -20,6 +20,7 @@ import numpy as np
 import viser
 
 from ..core import Design, DesignerError, EditError, PortRef
+from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._graph_svg import graph_svg
 
@@ -202,6 +203,8 @@ class ClientPanel:
             self.worst_btn = gui.add_button("Worst case over the workspace",
                                             hint=f"Sample {WORST_SAMPLES} collision-free poses for the largest load ratio")
             self.worst_md = gui.add_markdown("")
+        with tabs.add_tab("Surroundings", icon=viser.Icon.BOX):
+            self.env_tab = EnvironmentTab(self, gui)
         with tabs.add_tab("Files", icon=viser.Icon.FILES):
             self.dl_aim = gui.add_button("Download AIM JSON")
             self.dl_design = gui.add_button("Download design JSON")
@@ -612,6 +615,10 @@ class ClientPanel:
     def _show_worst_case(self, design, result, err) -> None:
         self._worst_running = False
         self.worst_md.content = worst_case_markdown(design, result, err, self.app.session.design)
+
+    def show_environment(self) -> None:
+        with self._lock:
+            self.env_tab.show()
 
     def show_collisions(self, text: str) -> None:
         with self._lock:

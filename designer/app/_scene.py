@@ -21,6 +21,28 @@ from ..core._meshes import MeshLibrary, default_mesh_library
 PORT_RADIUS = 0.007
 FREE_PORT_COLOR = (40, 200, 90)
 COLLIDING_COLOR = (230, 30, 30)
+OBSTACLE_COLOR = (235, 140, 50)
+OBSTACLE_OPACITY = 0.4
+FLOOR_COLOR = (150, 150, 150)
+
+
+def shape_mesh(shape):
+    """A triangle mesh of a collision shape in its own frame (for drawing)."""
+    import trimesh
+
+    from ..core._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+
+    if isinstance(shape, BoxShape):
+        m = trimesh.creation.box(extents=shape.size)
+    elif isinstance(shape, SphereShape):
+        m = trimesh.creation.icosphere(subdivisions=2, radius=shape.radius)
+    elif isinstance(shape, CylinderShape):
+        m = trimesh.creation.cylinder(radius=shape.radius, height=shape.length, sections=32)
+    elif isinstance(shape, CapsuleShape):
+        m = trimesh.creation.capsule(radius=shape.radius, height=shape.length, count=[16, 16])
+    else:
+        raise TypeError(f"cannot draw {shape!r}")
+    return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.uint32)
 
 
 def node_name(module: str, link: str) -> str:
@@ -59,6 +81,7 @@ class SceneView:
         self.on_module_click = on_module_click
         self._links: dict[tuple[str, int], _LinkNodes] = {}
         self._types: dict[str, str] = {}
+        self._env: dict[str, tuple[object, object, tuple]] = {}  # name -> (handle, shape, T_world)
         server.scene.add_frame("/design", show_axes=False)
         server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, position=(0.0, 0.0, -0.026))
 
@@ -100,6 +123,7 @@ class SceneView:
                     nodes.extras["name"] = scene.add_label(f"{name}/name", l.module, position=(0.0, 0.0, 0.0),
                                                            font_screen_scale=0.8)
             self._sync_extras(design, l, spec, nodes, is_root=(l.index == 0 and l.module in roots))
+        self.sync_environment(design)
         self.set_poses(design, poses)
 
     def _bind_module_click(self, handle, module: str) -> None:
@@ -187,6 +211,44 @@ class SceneView:
         if nodes.mesh is not None:
             nodes.mesh.remove()
         nodes.frame.remove()
+
+    def sync_environment(self, design: Design) -> None:
+        """Draw the floor (a thin translucent slab at its height) and the
+        obstacles (translucent); only what changed is sent."""
+        from ..core._collision import floor_height
+
+        scene = self.server.scene
+        env = design.env
+        want: dict[str, tuple[object, tuple]] = {}
+        if env.floor is not None:
+            z = env.floor.z if env.floor.z != "auto" else floor_height(design, self.meshes)
+            if z is not None:
+                from ..core._shapes import BoxShape
+
+                T = np.eye(4)
+                T[2, 3] = float(z) - 0.001
+                want["floor"] = (BoxShape(type="box", size=(2.0, 2.0, 0.002)), tuple(map(tuple, T)))
+        for ob in env.obstacles:
+            want[f"obstacle/{ob.name}"] = (ob.shape, tuple(map(tuple, ob.matrix)))
+        for key in list(self._env):
+            if key not in want or self._env[key][1] != want[key][0]:
+                self._env.pop(key)[0].remove()
+        for key, (shape, T) in want.items():
+            have = self._env.get(key)
+            M = np.array(T)
+            if have is None:
+                v, f = shape_mesh(shape)
+                floor = key == "floor"
+                h = scene.add_mesh_simple(f"/environment/{key}", v, f,
+                                          color=FLOOR_COLOR if floor else OBSTACLE_COLOR,
+                                          opacity=0.35 if floor else OBSTACLE_OPACITY,
+                                          wxyz=vtf.SO3.from_matrix(M[:3, :3]).wxyz, position=M[:3, 3])
+                self._env[key] = (h, shape, T)
+            elif have[2] != T:
+                h = have[0]
+                h.wxyz = vtf.SO3.from_matrix(M[:3, :3]).wxyz
+                h.position = M[:3, 3]
+                self._env[key] = (h, shape, T)
 
     def show_collisions(self, colliding: set) -> None:
         """Colliding links (LinkRefs) red, the others in their own colour;

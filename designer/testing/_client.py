@@ -1675,3 +1675,23 @@ class ViserTestClient:
                     )
                 uuid = found[0]
         self.send_message({"type": "CommandTriggerMessage", "uuid": uuid})
+
+    def drag_transform_controls(
+        self,
+        name: str,
+        targets: Sequence[tuple[Sequence[float], Sequence[float]]],
+        *,
+        owner: str | None = None,
+    ) -> None:
+        """Drag the transform controls (gizmo) ``name`` through ``targets``,
+        each ``(wxyz, position)`` in its parent's frame, as the browser does:
+        a drag-start message, one update per target, a drag-end message."""
+        with self._cond:
+            node = self.scene_node(name)
+            own = node.owner if owner is None else owner
+        self.send_message({"type": "TransformControlsDragStartMessage", "name": name, "owner": own})
+        for wxyz, position in targets:
+            self.send_message({"type": "TransformControlsUpdateMessage", "name": name,
+                               "wxyz": tuple(float(x) for x in wxyz), "position": tuple(float(x) for x in position),
+                               "owner": own})
+        self.send_message({"type": "TransformControlsDragEndMessage", "name": name, "owner": own})

@@ -300,6 +300,39 @@ class DesignerPage:
         self.client.wait_for(lambda: len(self.client.downloads) > n, timeout=self.timeout)
         return self.client.downloads[-1].content
 
+    # ------------------------------------------------------ surroundings
+    def set_floor(self, where: str, z: float | None = None) -> None:
+        """``where`` is "none", "under the root module" or "at a height" (then ``z`` in metres)."""
+        if z is not None:
+            el = self.client.gui_by_label("Floor height (m)", type="number")
+            if float(el.value) != float(z):
+                self._do(lambda: self.client.set_gui_value(el, float(z), force=True), f"floor height {z}")
+        self.choose("Floor", where)
+
+    def add_obstacle(self, shape: str = "box") -> str:
+        """Add an obstacle of ``shape`` beside the robot; returns its name (the one the page selects)."""
+        self.choose("New obstacle's shape", shape)
+        self.press("Add obstacle")
+        return str(self.client.gui_by_label("Obstacle", type="dropdown").value)
+
+    def select_obstacle(self, name: str) -> None:
+        self.choose("Obstacle", name)
+
+    def drag_obstacle(self, name: str, T_world_targets) -> None:
+        """Drag obstacle ``name``'s handle through the given 4x4 world poses (one drag)."""
+        from viser import transforms as vtf
+
+        self.select_obstacle(name)
+        handle = f"/environment_handles/{name}"
+        self.client.wait_for(lambda: self.client.has_scene_node(handle), timeout=self.timeout)
+        targets = [(vtf.SO3.from_matrix(np.asarray(T)[:3, :3]).wxyz, np.asarray(T)[:3, 3]) for T in T_world_targets]
+        self._do(lambda: self.client.drag_transform_controls(handle, targets), f"dragging obstacle {name}")
+        self.harness.settle(self)
+
+    def obstacle_pose(self, name: str) -> np.ndarray:
+        """The obstacle's drawn pose (its shape's frame) in the world, as the page shows it."""
+        return self.client.world_transform(f"/environment/obstacle/{name}")
+
     def open_example(self, name: str, *, expect_refusal: bool = False) -> str | None:
         offered = self.client.gui_by_label("Example").props.get("options", ())
         if name not in offered:

@@ -1,0 +1,240 @@
+"""The Surroundings tab of a page: the floor and the obstacles.
+
+Every change is a session edit (undoable, autosaved): the floor (none, under
+the root module, or at a height), obstacles added (box, cylinder or sphere,
+placed beside the robot), moved with a transform handle in the 3-D view
+(one drag is one undo step), resized and removed. Like the rest of the
+panel, callbacks only record events; the app's worker runs these methods.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import viser
+import viser.transforms as vtf
+
+from ..core._environment import Obstacle
+from ._events import PageEvent
+
+if TYPE_CHECKING:
+    from ._panel import ClientPanel
+
+FLOOR_CHOICES = ("none", "under the root module", "at a height")
+SHAPES = ("box", "cylinder", "sphere")
+DEFAULT_SIZE = {"box": {"size": (0.1, 0.1, 0.1)}, "cylinder": {"radius": 0.04, "length": 0.2},
+                "sphere": {"radius": 0.05}}
+HANDLE_PREFIX = "/environment_handles"
+
+
+class EnvironmentTab:
+    def __init__(self, panel: "ClientPanel", gui):
+        self.panel = panel
+        self.app = panel.app
+        self.selected: str | None = None
+        self._handle = None
+        self.status_md = gui.add_markdown("")
+        self.floor_dd = gui.add_dropdown("Floor", FLOOR_CHOICES, initial_value=FLOOR_CHOICES[0])
+        self.floor_z = gui.add_number("Floor height (m)", 0.0, step=0.005, visible=False)
+        self.shape_dd = gui.add_dropdown("New obstacle's shape", SHAPES, initial_value="box")
+        self.add_btn = gui.add_button("Add obstacle", hint="Add one beside the robot (then move it with the handle)")
+        self.obstacle_dd = gui.add_dropdown("Obstacle", ("(none)",), initial_value="(none)")
+        self.size_v3 = gui.add_vector3("Box size (m)", (0.1, 0.1, 0.1), min=(0.001,) * 3, step=0.005, visible=False)
+        self.radius_n = gui.add_number("Radius (m)", 0.05, min=0.001, step=0.005, visible=False)
+        self.length_n = gui.add_number("Length (m)", 0.2, min=0.001, step=0.005, visible=False)
+        self.remove_btn = gui.add_button("Remove obstacle", color="red", visible=False)
+        on = panel._on
+        on(self.floor_dd, self._floor_changed, "on_update")
+        on(self.floor_z, self._floor_changed, "on_update")
+        on(self.shape_dd, lambda: None, "on_update")
+        on(self.add_btn, self._add)
+        on(self.obstacle_dd, self._select_from_dropdown, "on_update")
+        for h in (self.size_v3, self.radius_n, self.length_n):
+            on(h, self._resize, "on_update")
+        on(self.remove_btn, self._remove)
+        self.show()
+
+    # ----------------------------------------------------------- showing
+    def show(self) -> None:
+        """Bring the tab to the session's environment (after any change)."""
+        d = self.app.session.design
+        env = d.env
+        floor = env.floor
+        choice = "none" if floor is None else ("under the root module" if floor.z == "auto" else "at a height")
+        if self.floor_dd.value != choice:
+            self.floor_dd.value = choice
+        self.floor_z.visible = choice == "at a height"
+        if floor is not None and floor.z != "auto" and abs(self.floor_z.value - floor.z) > 1e-9:
+            self.floor_z.value = float(floor.z)
+        names = [o.name for o in env.obstacles]
+        if self.selected not in names:
+            self.selected = None
+        options = tuple(names) or ("(none)",)
+        if tuple(self.obstacle_dd.options) != options:
+            self.obstacle_dd.options = options
+        want = self.selected or options[0]
+        if self.obstacle_dd.value != want:
+            self.obstacle_dd.value = want
+        self._show_selected(d)
+        from ..core._collision import collision_model_of
+
+        try:
+            z = collision_model_of(d, self.app.meshes).floor_z
+        except Exception:  # noqa: BLE001 - the status line is best effort
+            z = None
+        if floor is None:
+            head = ("**No floor.** Choose one above so that the checks see where the robot stands."
+                    if d.modules else "**No floor.**")
+        elif z is None:
+            head = "**Floor**: under the root module (place a module first)."
+        else:
+            head = f"**Floor** at z = {z:.3f} m" + (" (under the root module)" if floor.z == "auto" else "")
+        self.status_md.content = head + f"\n\n**Obstacles**: {len(names) or 'none'}" + (
+            f" ({', '.join(names[:8])}{' ...' if len(names) > 8 else ''})" if names else "")
+
+    def _show_selected(self, d) -> None:
+        ob = None
+        if self.selected is not None:
+            try:
+                ob = d.env.obstacle(self.selected)
+            except KeyError:
+                ob = None
+        kind = ob.shape.type if ob is not None else None
+        self.size_v3.visible = kind == "box"
+        self.radius_n.visible = kind in ("cylinder", "sphere", "capsule")
+        self.length_n.visible = kind in ("cylinder", "capsule")
+        self.remove_btn.visible = ob is not None
+        if ob is None:
+            if self._handle is not None:
+                self._handle.remove()
+                self._handle = None
+            return
+        if kind == "box" and tuple(self.size_v3.value) != tuple(ob.shape.size):
+            self.size_v3.value = tuple(float(x) for x in ob.shape.size)
+        if kind in ("cylinder", "sphere", "capsule") and abs(self.radius_n.value - ob.shape.radius) > 1e-12:
+            self.radius_n.value = float(ob.shape.radius)
+        if kind in ("cylinder", "capsule") and abs(self.length_n.value - ob.shape.length) > 1e-12:
+            self.length_n.value = float(ob.shape.length)
+        T = np.array(ob.T_world, dtype=float)
+        name = f"{HANDLE_PREFIX}/{ob.name}"
+        if self._handle is None or self._handle.name != name:
+            if self._handle is not None:
+                self._handle.remove()
+            self._handle = self.panel.client.scene.add_transform_controls(
+                name, scale=0.12, wxyz=vtf.SO3.from_matrix(T[:3, :3]).wxyz, position=T[:3, 3])
+            self._bind_handle(self._handle, ob.name)
+        elif not self.app.events.pending(self.panel.client.client_id, ("obstacle", ob.name)):
+            if not np.allclose(self._handle.position, T[:3, 3]):
+                self._handle.position = T[:3, 3]
+            wxyz = vtf.SO3.from_matrix(T[:3, :3]).wxyz
+            if not np.allclose(self._handle.wxyz, wxyz):
+                self._handle.wxyz = wxyz
+
+    def _bind_handle(self, handle: viser.TransformControlsHandle, name: str) -> None:
+        app, cid = self.app, self.panel.client.client_id
+
+        async def moved(event) -> None:
+            if getattr(event, "client", None) is None:
+                return
+            T = vtf.SE3.from_rotation_and_translation(vtf.SO3(np.asarray(handle.wxyz)), np.asarray(handle.position))
+            app.events.submit(PageEvent("drag", cid, key=("obstacle", name), value=None,
+                                        run=lambda M=T.as_matrix(): self._move(name, M)))
+
+        handle.on_update(moved)
+
+    # ------------------------------------------------------------ edits
+    def _run(self, fn, done: str | None = None) -> bool:
+        return self.panel._run(fn, done)
+
+    def _floor_changed(self) -> None:
+        choice = self.floor_dd.value
+        self.floor_z.visible = choice == "at a height"
+        z = None if choice == "none" else ("auto" if choice == "under the root module" else float(self.floor_z.value))
+        current = self.app.session.design.env.floor
+        if (current is None and z is None) or (current is not None and current.z == z):
+            return
+        self._run(lambda: self.app.session.set_floor(z))
+
+    def _free_name(self, base: str) -> str:
+        names = {o.name for o in self.app.session.design.env.obstacles}
+        k = 1
+        while f"{base}{k}" in names:
+            k += 1
+        return f"{base}{k}"
+
+    def _add(self) -> None:
+        d = self.app.session.design
+        kind = self.shape_dd.value
+        shape = {"type": kind, **DEFAULT_SIZE[kind]}
+        # Beside the robot: just past its farthest link origin along +x, standing on the floor.
+        if d.modules:
+            from ..core import model_of
+
+            P = model_of(d).fk(d.q_vector())[:, :3, 3]
+            x = float(P[:, 0].max()) + 0.15
+        else:
+            x = 0.3
+        from ..core._collision import collision_model_of
+
+        z0 = collision_model_of(d, self.app.meshes).floor_z if d.env.floor is not None else None
+        half = (shape.get("size", (0, 0, 2 * shape.get("radius", 0.05)))[2] / 2 if kind == "box" else
+                shape.get("length", 2 * shape["radius"]) / 2 if kind == "cylinder" else shape["radius"])
+        z = (z0 if z0 is not None else 0.0) + half
+        T = np.eye(4)
+        T[:3, 3] = (x, 0.0, z)
+        name = self._free_name(kind)
+        try:
+            ob = Obstacle.model_validate({"name": name, "shape": shape, "T_world": T.tolist()})
+        except ValueError as e:
+            self.panel.message(str(e), error=True)
+            return
+        if self._run(lambda: self.app.session.add_obstacle(ob), f"added obstacle {name}; drag its handle to move it"):
+            self.selected = name
+            self.show()
+
+    def _select_from_dropdown(self) -> None:
+        v = self.obstacle_dd.value
+        self.selected = None if v == "(none)" else v
+        self._show_selected(self.app.session.design)
+
+    def _move(self, name: str, T: np.ndarray) -> None:
+        self._run(lambda: self.app.session.move_obstacle(name, T, origin=self.panel.client.client_id))
+
+    def _resize(self) -> None:
+        name = self.selected
+        if name is None:
+            return
+        try:
+            ob = self.app.session.design.env.obstacle(name)
+        except KeyError:
+            return
+        kind = ob.shape.type
+        data = ob.shape.model_dump()
+        if kind == "box":
+            data["size"] = tuple(float(x) for x in self.size_v3.value)
+        else:
+            data["radius"] = float(self.radius_n.value)
+            if kind in ("cylinder", "capsule"):
+                data["length"] = float(self.length_n.value)
+        if data == ob.shape.model_dump():
+            return
+        try:
+            shape = type(ob.shape).model_validate(data)
+        except ValueError as e:
+            self.panel.message(f"obstacle {name}: {e}", error=True)
+            self._show_selected(self.app.session.design)
+            return
+        self._run(lambda: self.app.session.reshape_obstacle(name, shape))
+
+    def _remove(self) -> None:
+        name = self.selected
+        if name is None:
+            self.panel.message("select an obstacle first", error=True)
+            return
+        if self._run(lambda: self.app.session.remove_obstacle(name), f"removed obstacle {name}"):
+            self.selected = None
+            self.show()
+
+
+__all__ = ["EnvironmentTab"]
