@@ -98,8 +98,11 @@ EXAMPLES = {
 
 
 def default_design() -> Design:
-    """The design the designer opens on: the paper's Fig. 3(b) ring."""
-    return fig3b_ring()
+    """The design the designer opens on: the paper's Fig. 3(b) ring, standing
+    on a floor (a new design has one: the plane under its root module)."""
+    from .core._environment import new_design_environment
+
+    return fig3b_ring().with_environment(new_design_environment())
 
 
 def example_document(name: str, *, aim: bool = False) -> dict:

@@ -20,6 +20,7 @@ import numpy as np
 import viser
 
 from ..core import Design, DesignerError, EditError, PortRef
+from ..core._environment import new_design_environment
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._graph_svg import graph_svg
@@ -224,7 +225,8 @@ class ClientPanel:
         on(self.attach_btn, self._attach)
         on(self.connect_btn, self._connect)
         on(self.place_btn, self._place)
-        on(self.new_btn, lambda: self._run(lambda: app.session.replace(Design(catalog=app.session.catalog), "new design"),
+        on(self.new_btn, lambda: self._run(lambda: app.session.replace(
+            Design(catalog=app.session.catalog, environment=new_design_environment()), "new design"),
                                            "new empty design (undo brings the old one back)"))
         on(self.remove_btn, self._ask_remove)
         on(self.clear_btn, lambda: self.select(None))
