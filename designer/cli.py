@@ -352,6 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     from ._cli_physics import register as physics_commands
 
     physics_commands(add)
+    from ._cli_explore import register as explore_commands; explore_commands(sub, add)  # noqa: E702
     return p
 
 

@@ -4,6 +4,14 @@ Nothing here imports viser (a test keeps it so).
 """
 
 from ._aim import AIM, aim_document, build_aim, design_from_aim_data, paper_fig3b_aim
+from ._canonical import (
+    CanonicalForm,
+    SameResult,
+    canonical_design,
+    canonical_form,
+    canonical_hash,
+    same_robot,
+)
 from ._catalog import (
     Catalog,
     CatalogFile,
@@ -13,6 +21,7 @@ from ._catalog import (
     parse_module_type,
 )
 from ._design import Connection, Design, JointRef, Layout, LinkRef, Module, PortRef
+from ._enumerate import EnumeratedRobot, count_robots, enumerate_robots
 from ._errors import (
     CatalogError,
     DesignerError,
@@ -45,6 +54,7 @@ from ._statics import (
     total_mass,
     worst_load,
 )
+from ._symmetry import Symmetry, symmetry_group
 from ._tolerance import Tolerance, tol
 from ._urdf import CutConnection, UrdfExport, export_urdf
 from ._workspace import Workspace, sample_workspace, write_ply
@@ -60,4 +70,6 @@ __all__ = [
     "IKResult", "solve_ik", "Workspace", "sample_workspace", "write_ply", "CutConnection", "UrdfExport", "export_urdf",
     "MjcfExport", "MjcfExportError", "export_mjcf",
     "gravity_torques", "load_ratios", "statics_summary", "total_mass", "worst_load",
+    "CanonicalForm", "SameResult", "canonical_design", "canonical_form", "canonical_hash", "same_robot",
+    "EnumeratedRobot", "count_robots", "enumerate_robots", "Symmetry", "symmetry_group",
 ]
