@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..explore._task import TaskDocument
 from ._aim import AimDocument
 from ._catalog import CatalogFile
 from ._io import DesignDocument
@@ -15,6 +16,10 @@ SCHEMAS = {
                            "Modules, connections (port to port with a connector twist), roots with base poses "
                            "and joint values."),
     "catalog.schema.json": (CatalogFile, "Modular Designer catalog file", "Module types and the gender mating rule."),
+    "task.schema.json": (TaskDocument, "Modular Designer task file",
+                         "A search task (designer search): the base pose, target positions or poses with "
+                         "tolerances, obstacles as boxes, the module types and how many of each may be used, "
+                         "and the objective."),
 }
 
 
