@@ -356,6 +356,20 @@ class PortPermutation(_Frozen):
     twist: dict[int, int] = Field(default_factory=dict, description="port number -> quarter turns added (0-3)")
 
 
+class CollisionExclusions(_Frozen):
+    """Link pairs the collision check skips beyond its own rule (the two links
+    of each internal joint are never checked), as a module set may give them
+    (Timor's ``ignore_collisions``, docs/timor.md)."""
+
+    pairs: tuple[tuple[str, str], ...] = Field(default=(), max_length=limits.links_per_type ** 2, description=(
+        "Pairs of this type's link names that are never checked against each other."))
+    joints_apart: Literal[0, 1] | None = Field(default=None, description=(
+        "Also skip every pair of links of types that give this rule when a path joins them through at most this "
+        "many internal joints (connectors and rigid links count none; the smaller number of the two types holds): "
+        "0 skips links joined rigidly (Timor's 'via_joint' and 'rigid'), 1 also those one joint apart (Timor's "
+        "'rigid_via_joint')."))
+
+
 class ModuleType(_Frozen):
     """A module type from the catalog (RobMAT module, platform, tool, ...)."""
 
@@ -371,6 +385,8 @@ class ModuleType(_Frozen):
         "Which relabellings of the type's ports give the same module (same-robot detection): 'none' (every port "
         "distinct), 'auto' (the rotations of the type's frame that map its ports, meshes and joints onto "
         "themselves, derived from the geometry) or an explicit list of port permutations with twist offsets."))
+    collision_exclusions: CollisionExclusions | None = Field(default=None, description=(
+        "Link pairs the collision check skips beyond the two links of each internal joint (see CollisionExclusions)."))
 
     @model_validator(mode="before")
     @classmethod
@@ -473,6 +489,13 @@ class ModuleType(_Frozen):
             cut = [n for n in names if n not in reached]
             raise ValueError(f"links {', '.join(cut)} cannot be reached from {names[0]!r} through the joints "
                              "(the joints must make the links one tree)")
+        if self.collision_exclusions is not None:
+            for a, b in self.collision_exclusions.pairs:
+                for end in (a, b):
+                    if end not in names:
+                        raise ValueError(f"collision_exclusions: unknown link {end!r} (links: {names})")
+                if a == b:
+                    raise ValueError(f"collision_exclusions: a pair needs two links, got {a!r} twice")
         if not self.twists or any(k not in (0, 1, 2, 3) for k in self.twists):
             raise ValueError(f"twists must be a non-empty subset of 0, 1, 2, 3, got {list(self.twists)}")
         if not isinstance(self.symmetry, str):

@@ -4,7 +4,10 @@ Rules (docs/physics.md):
 
 - Every pair of links is checked except the two links joined directly by
   an internal joint of one module (a wrist's base and end prisms touch
-  through the joint by construction).
+  through the joint by construction), and the pairs a type's
+  ``collision_exclusions`` name (its own link pairs, and for types that give
+  ``joints_apart``, links joined through at most that many internal joints:
+  Timor's ``ignore_collisions``, docs/timor.md).
 - Links docked at a port touch face to face. A contact counts as a
   collision only when its penetration is deeper than ``tol.contact``
   (0.1 mm), for every pair: docked faces at rest are within that, a joint
@@ -121,7 +124,68 @@ def link_shapes(design: Design, ref: LinkRef, fcl, meshes: "MeshLibrary") -> lis
             return None
         geom = _convex_hull(fcl, meshes, spec.mesh)
         return [(geom, np.eye(4), _hull_lowest(meshes.load(spec.mesh).vertices.astype(float)))]
-    return [(_geometry(fcl, s), s.matrix, lambda T, s=s: _lowest_z(s, T)) for s in col]
+    from ._shapes import MeshShape
+
+    out = []
+    for s in col:
+        if isinstance(s, MeshShape):  # the convex hull of a mesh file, in the shape's frame
+            out.append((_convex_hull(fcl, meshes, s.file), s.matrix,
+                        _hull_lowest(meshes.load(s.file).vertices.astype(float))))
+        else:
+            out.append((_geometry(fcl, s), s.matrix, lambda T, s=s: _lowest_z(s, T)))
+    return out
+
+
+def _joints_apart_pairs(design: Design, model) -> set[tuple[int, int]]:
+    """Link pairs skipped by the types' ``collision_exclusions.joints_apart``
+    rule: links joined through at most that many internal joints (the smaller
+    number of the two types; connectors and rigid links count none)."""
+    n = model.n_links
+    rule = np.full(n, -1)
+    for i, ref in enumerate(model.links):
+        ex = design.type_of(ref.module).collision_exclusions
+        if ex is not None and ex.joints_apart is not None:
+            rule[i] = ex.joints_apart
+    if not (rule >= 0).any():
+        return set()
+    index = model.index
+    group = list(range(n))  # rigid groups: links joined by connectors only
+
+    def find(x: int) -> int:
+        while group[x] != x:
+            group[x] = group[group[x]]
+            x = group[x]
+        return x
+
+    def port_link(ref) -> int:
+        t = design.type_of(ref.module)
+        return index[LinkRef(ref.module, t.link_index(t.port(ref.port).link))]
+
+    for c in design.connections:
+        a, b = find(port_link(c.a)), find(port_link(c.b))
+        if a != b:
+            group[a] = b
+    members: dict[int, list[int]] = {}
+    for i in range(n):
+        if rule[i] >= 0:
+            members.setdefault(find(i), []).append(i)
+    out: set[tuple[int, int]] = set()
+    for links in members.values():  # joined rigidly: 0 joints apart
+        out.update((a, b) for k, a in enumerate(links) for b in links[k + 1:])
+    across: set[tuple[int, int]] = set()  # rigid groups one internal joint apart
+    for m in design.modules:
+        t = design.catalog[m.type]
+        for j in t.joints:
+            ga = find(index[LinkRef(m.id, t.link_index(j.parent))])
+            gb = find(index[LinkRef(m.id, t.link_index(j.child))])
+            if ga != gb:
+                across.add((min(ga, gb), max(ga, gb)))
+    for ga, gb in across:
+        for a in members.get(ga, ()):
+            for b in members.get(gb, ()):
+                if min(rule[a], rule[b]) >= 1:
+                    out.add((min(a, b), max(a, b)))
+    return out
 
 
 class CollisionModel:
@@ -194,6 +258,12 @@ class CollisionModel:
             for j in t.joints:
                 a, b = index[LinkRef(m.id, t.link_index(j.parent))], index[LinkRef(m.id, t.link_index(j.child))]
                 excluded.add((min(a, b), max(a, b)))
+            ex = t.collision_exclusions
+            if ex is not None:  # a module set's own pairs (e.g. Timor's ignore_collisions)
+                for pa, pb in ex.pairs:
+                    a, b = index[LinkRef(m.id, t.link_index(pa))], index[LinkRef(m.id, t.link_index(pb))]
+                    excluded.add((min(a, b), max(a, b)))
+        excluded |= _joints_apart_pairs(design, model)
         docked: set[tuple[int, int]] = set()
         for c in design.connections:
             la = index[LinkRef(c.a.module, design.type_of(c.a.module).link_index(design.type_of(c.a.module).port(c.a.port).link))]

@@ -10,7 +10,12 @@ Each link of a module type may list primitives in its link frame::
 
 or ``"collision": "mesh"`` for the convex hull of the link's mesh. Boxes,
 cylinders and capsules are centred on their frame, cylinders and capsules
-along its z axis (``length`` is the cylinder part). Numbers may be
+along its z axis (``length`` is the cylinder part). A link's list may also
+hold mesh shapes, ``{"type": "mesh", "file": "parts/hull_1.stl",
+"T_link_shape": [...]}``: the convex hull of that mesh file (in the shape's
+frame), a name inside a trusted mesh folder like a link's own mesh (module
+types imported from Timor give their convex decompositions this way). Link
+obstacles of the environment are primitives only (``Shape``). Numbers may be
 expressions over the type's parameters, as everywhere in a type file.
 """
 
@@ -97,7 +102,25 @@ class CapsuleShape(_Shape):
         return _positive(v, "a capsule radius or length")
 
 
-Shape = Annotated[Union[BoxShape, SphereShape, CylinderShape, CapsuleShape], Field(discriminator="type")]
-Collision = Union[Literal["mesh"], tuple[Shape, ...]]
+class MeshShape(_Shape):
+    type: Literal["mesh"]
+    file: str = Field(description="Mesh file whose convex hull is the shape, in the shape's frame: a file name (or a "
+                      "relative path) inside a trusted mesh folder, as a link's mesh; no absolute paths, no '..'.")
 
-__all__ = ["BoxShape", "CapsuleShape", "Collision", "CylinderShape", "Shape", "SphereShape"]
+    @field_validator("file")
+    @classmethod
+    def _relative(cls, v: str) -> str:
+        # Imported here: _meshes imports the catalog, which imports this module.
+        from ._meshes import mesh_name_problem
+
+        problem = mesh_name_problem(v)
+        if problem:
+            raise ValueError(problem)
+        return v
+
+
+Shape = Annotated[Union[BoxShape, SphereShape, CylinderShape, CapsuleShape], Field(discriminator="type")]
+LinkShape = Annotated[Union[BoxShape, SphereShape, CylinderShape, CapsuleShape, MeshShape], Field(discriminator="type")]
+Collision = Union[Literal["mesh"], tuple[LinkShape, ...]]
+
+__all__ = ["BoxShape", "CapsuleShape", "Collision", "CylinderShape", "LinkShape", "MeshShape", "Shape", "SphereShape"]
