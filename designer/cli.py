@@ -349,6 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--design", metavar="FILE", help="open this design instead of the embedded default")
     sp.add_argument("--autosave", metavar="PATH", help="autosave file (default: ~/.local/state/modular-designer/autosave.json)")
     sp.add_argument("--examples", metavar="DIR", help="folder of example designs to offer")
+    __import__(f"{__package__}._cli_catalog", fromlist=["*"]).add_catalog_commands(sub)  # designer catalog ...
     from ._cli_physics import register as physics_commands
 
     physics_commands(add)
