@@ -4,7 +4,8 @@ A module type names its links' meshes (``"mesh": "robmat_base.stl"``), and
 module types arrive in files: a user's ``--catalog`` file, or the catalog
 section of any design someone uploads. A mesh name is therefore untrusted
 input: :class:`MeshLibrary` resolves it inside its trusted folders only
-(the designer's own ``static_meshes/`` and the folders of catalog files
+(the designer's own ``static_meshes/``, the folders of its built-in module
+sets such as ``designer/catalogs/improv/``, and the folders of catalog files
 given on the command line), after following symbolic links, and refuses
 anything else with the same message whether or not such a file exists, so
 a design can neither read nor probe files elsewhere on the server.
@@ -120,8 +121,14 @@ class MeshLibrary:
                         raise CatalogError(f"module type {t.name!r}, link {link.name!r}: {e}") from None
 
 
+# Module sets shipped with the designer (designer/catalogs/<set>/catalog.json),
+# whose mesh names are relative to their own folder: trusted like static_meshes/.
+BUILTIN_SET_DIRS: tuple[Path, ...] = (Path(__file__).resolve().parents[1] / "catalogs" / "improv",)
+
+
 def default_mesh_library(extra: Iterable[str | os.PathLike] = ()) -> MeshLibrary:
-    """The designer's own mesh folder plus ``extra`` trusted folders."""
+    """The designer's own mesh folders (static_meshes/ and the built-in module
+    sets' folders) plus ``extra`` trusted folders."""
     from .._resources import MESH_DIR
 
-    return MeshLibrary([MESH_DIR, *extra])
+    return MeshLibrary([MESH_DIR, *BUILTIN_SET_DIRS, *extra])
