@@ -148,7 +148,7 @@ def load(browsers: int, seconds: float, rate: float = 30.0) -> None:
             def free_port() -> str | None:
                 # Ports of the design's own modules (they stay; tools come and go with Undo).
                 ports = sorted(n for n in c.scene_names("/design") if n.rsplit("/", 1)[-1].startswith("port")
-                               and n.split("/")[2] in ("m1", "m2", "m3", "m4") and c.is_visible(n))
+                               and n.rsplit("/", 2)[-2].split(":")[0] in ("m1", "m2", "m3", "m4") and c.is_visible(n))
                 return ports[int(rng.integers(len(ports)))] if ports else None
 
             def press(action, kind: str = "") -> None:

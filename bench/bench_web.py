@@ -1,379 +1,321 @@
-"""What a browser sees of the web designer, measured over its websocket.
+"""What a browser sees of the web designer, measured over its websocket (issue 9).
 
-For branched trees (or chains) of N RobMAT modules this starts
-``designer.testing.DesignerHarness`` on the design, connects browser-like
-``ViserTestClient``s and measures, as they receive it:
+For binary trees of N RobMAT modules (children by port 1 on ports 4 and 5 of
+each end link, breadth first; ``--shape chain`` for chains) this starts
+``designer.testing.DesignerHarness`` and measures with ``ViserTestClient``s
+what a connected browser receives:
 
-* the cost of opening the page: bytes / messages until ``ReplayDone`` and
-  until the browser's own panel is built (the "Attach" button, the AIM and
-  metrics markdown and every joint slider exist), and the time it takes;
-* edit latency: from clicking "Attach" at a free port (then "Undo") on one
-  browser until the new module's scene nodes, the updated AIM markdown and
-  the metrics markdown have all arrived at that browser (and at a second,
-  observing browser); median / max over several attach + undo pairs, the
-  bytes and mesh messages each edit sends, and the server-side time spent in
-  ``Session._changed`` (autosave + ``DesignerApp._on_change``);
-* slider latency: from moving the root module's first axis slider (it moves
-  every downstream link) until the deepest leaf's link pose has changed at
-  the browser; median / max, bytes and messages per move (no mesh may be
-  re-sent);
-* throughput: a burst of slider moves sent back to back, timed until the
-  pose of the last one has arrived ("updates/s").
+* **open**: bytes and messages a fresh page receives until its panel is
+  complete (its event counter says "ack"), and the time;
+* **slider move -> leaf pose**: page A moves the root module's first axis
+  ("J1_q1": every other link moves); the time until the deepest leaf's pose
+  has changed at page B, and the server time of the edit
+  (``Session._changed``); messages per move as page B receives them;
+* **dragging**: page A sends moves of J1_q1 at 120 per second for
+  ``--drag`` seconds, as a dragging hand does; distinct poses of the leaf
+  page B receives per second;
+* **attach -> both pages**: page A clicks "Attach" (a robmat by port 1 at a
+  leaf's free port 4), timed until the new module's link frames and the new
+  AIM and metrics have arrived at page A and at page B; then "Undo".
 
-Run from the repository root::
+``--before REV`` also runs this script on the designer as of git revision REV
+(unpacked with ``git archive`` into a temporary folder, run in a subprocess)
+and prints both, row by row, with the targets of issue 9. The script works
+with either version (it finds link frames by their names in either scene
+layout: ``/design/m3/end`` before, ``.../m3:end`` after).
 
-    python bench/bench_web.py                     # sizes 8,64,256; a few minutes
-    python bench/bench_web.py --sizes 8,64 --edits 3
-    python bench/bench_web.py --profile           # also cProfile the server side at the largest size
+Run from the repository root (loopback only)::
 
-Prints tables; asserts nothing about timings.
+    python bench/bench_web.py                        # sizes 8, 64, 256
+    python bench/bench_web.py --before 265a324       # before and after, one table
+    python bench/bench_web.py --sizes 8,64 --moves 10
+
+Prints tables; asserts nothing.
 """
 
 from __future__ import annotations
 
 import argparse
-import cProfile
-import io
-import pstats
+import json
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
+import threading
 import time
-from collections import Counter
-from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 
-from designer.core import Design, model_of
-from designer.testing import DesignerHarness, ViserTestClient
-
-MESH_TYPES = ("MeshMessage", "GlbMessage", "BatchedMeshesMessage", "BatchedGlbMessage", "SkinnedMeshMessage")
-SLIDER = "J1_q1"  # the root module's first axis: moves every downstream link
+ROOT = Path(__file__).resolve().parent.parent
 
 
-# --------------------------------------------------------------- designs
-def build_design(n: int, shape: str = "tree") -> Design:
-    """``n`` RobMAT modules: a binary tree (children on ports 4 and 5 of each
-    end link, breadth first) or a chain (port 1 of each on port 4 of the last)."""
+def build_design(n: int, shape: str):
+    from designer.core import Design
+
     d = Design().place("robmat")
     free = [(d.modules[0].id, 4)] + ([(d.modules[0].id, 5)] if shape == "tree" else [])
     while len(d.modules) < n:
         to = free.pop(0)
-        before = {m.id for m in d.modules}
         d = d.attach("robmat", 1, to)
-        new = next(m.id for m in d.modules if m.id not in before)
-        free += [(new, 4), (new, 5)] if shape == "tree" else [(new, 4)]
+        m = d.modules[-1].id
+        free += [(m, 4), (m, 5)] if shape == "tree" else [(m, 4)]
     return d
 
 
-# --------------------------------------------------------------- helpers
-def md_starting(client: ViserTestClient, prefix: str) -> str | None:
-    for md in client.markdown_contents():
-        if md.startswith(prefix):
-            return md
+# ----------------------------------------------------- version-agnostic
+def link_name(c, module: str, link: str) -> str | None:
+    """The scene name of a link frame, in either scene layout."""
+    old = f"/design/{module}/{link}"
+    if c.has_scene_node(old):
+        return old
+    want = f"{module}:{link}"
+    for n in c.scene_names("/design"):
+        if n.rsplit("/", 1)[-1] == want:
+            return n
     return None
 
 
-def aim_md(c: ViserTestClient) -> str | None:
-    return md_starting(c, "**AIM**") or md_starting(c, "*empty design*")
+def acks(c) -> int:
+    for el in c.gui_elements("markdown"):
+        s = el.content or ""
+        if s.startswith("ack "):
+            return int(s.split()[1])
+    return -1
 
 
-def metrics_md(c: ViserTestClient) -> str | None:
-    return md_starting(c, "| metric | value |")
+def md(c, prefix: str) -> str | None:
+    for m in c.markdown_contents():
+        if m.startswith(prefix):
+            return m
+    return None
 
 
-def type_counts(msgs) -> Counter:
-    return Counter(m.get("type", "?") for m in msgs)
+def pose(c, name: str) -> np.ndarray:
+    return c.world_transform(name)
 
 
-def n_mesh(counts: Counter) -> int:
-    return sum(counts.get(t, 0) for t in MESH_TYPES)
+def ms(xs) -> str:
+    return f"{statistics.median(xs) * 1000:.0f}" if xs else "-"
 
 
-def fmt_ms(xs) -> str:
-    return f"{1e3 * statistics.median(xs):.0f} / {1e3 * max(xs):.0f}"
+class Timed:
+    """Wall times of calls to ``obj.name`` while inside the block."""
+
+    def __init__(self, obj, name: str):
+        self.obj, self.name, self.times = obj, name, []
+
+    def __enter__(self):
+        fn = getattr(self.obj, self.name)
+
+        def wrapper(*a, **kw):
+            t = time.perf_counter()
+            try:
+                return fn(*a, **kw)
+            finally:
+                self.times.append(time.perf_counter() - t)
+
+        setattr(self.obj, self.name, wrapper)
+        return self
+
+    def __exit__(self, *exc):
+        delattr(self.obj, self.name)
 
 
-@contextmanager
-def timed_method(obj, name: str, sink: list):
-    """Record the wall time of every call of ``obj.name`` (an instance override)."""
-    orig = getattr(obj, name)
+def settle(h, clients, quiet: float = 0.15) -> None:
+    if hasattr(h.app, "wait_idle"):
+        h.app.wait_idle(10)
+    for c in clients:
+        c.wait_idle(quiet=quiet, timeout=10)
 
-    def wrapper(*a, **kw):
+
+def run_size(n: int, shape: str, moves: int, drag_s: float, edits: int) -> dict:
+    from designer.core import model_of
+    from designer.testing import DesignerHarness, ViserTestClient
+
+    d = build_design(n, shape)
+    out: dict = {"n": n}
+    with DesignerHarness(d, timeout=60) as h:
+        # Warm-up page (the first page also warms caches), then a fresh one measured.
+        warm = ViserTestClient.connect(h.port, timeout=60, keep_messages=False)
+        warm.wait_for(lambda: acks(warm) >= 0, timeout=60)
+        warm.close()
+        t0 = time.perf_counter()
+        a = ViserTestClient.connect(h.port, timeout=60)
+        a.wait_for(lambda: acks(a) >= 0 and md(a, "**AIM**") is not None, timeout=60)
+        settle(h, [a], 0.3)
+        out["open_s"] = time.perf_counter() - t0
+        out["open_kib"] = a.bytes_received / 1024
+        out["open_msgs"] = a.messages_received
+        b = ViserTestClient.connect(h.port, timeout=60)
+        b.wait_for(lambda: acks(b) >= 0 and md(b, "**AIM**") is not None, timeout=60)
+        settle(h, [a, b], 0.3)
+        model = model_of(h.session.design)
+        leaf_ref = model.links[-1]
+        leaf = link_name(b, leaf_ref.module, h.session.design.type_of(leaf_ref.module).links[leaf_ref.index].name)
+        slider = a.gui_by_label("J1_q1", type="slider")
+
+        # Single moves: until the leaf's pose changes at page B.
+        lat, server, msgs = [], [], []
+        with Timed(h.session, "_changed") as tm:
+            for k in range(moves):
+                v = float(10 + 5 * (k % 20))
+                before = pose(b, leaf)
+                mark = b.mark()
+                t = time.perf_counter()
+                a.set_gui_value(slider, v)
+                b.wait_for(lambda: not np.allclose(pose(b, leaf), before, atol=1e-9), timeout=30)
+                lat.append(time.perf_counter() - t)
+                settle(h, [a, b], 0.1)
+                msgs.append(len(b.messages_since(mark)))
+            server = list(tm.times)
+        out.update(move_lat=lat, move_server=server, move_msgs=msgs)
+
+        # Dragging: moves at 120/s for drag_s seconds; distinct leaf poses at page B per second.
+        seen: list[np.ndarray] = []
+        stop = threading.Event()
+
+        def watch():
+            last = pose(b, leaf)
+            while not stop.is_set():
+                try:
+                    b.wait_for(lambda: not np.allclose(pose(b, leaf), last, atol=1e-9), timeout=0.2)
+                except TimeoutError:
+                    continue
+                last = pose(b, leaf)
+                seen.append(last)
+
+        w = threading.Thread(target=watch, daemon=True)
+        w.start()
         t = time.perf_counter()
-        try:
-            return orig(*a, **kw)
-        finally:
-            sink.append(time.perf_counter() - t)
+        k = 0
+        while time.perf_counter() - t < drag_s:
+            a.set_gui_value(slider, float(-60 + (k % 240) * 0.5))
+            k += 1
+            time.sleep(max(0.0, t + k / 120.0 - time.perf_counter()))
+        time.sleep(0.5)
+        stop.set()
+        w.join(5)
+        out["drag_poses_per_s"] = len(seen) / drag_s
+        out["drag_sent"] = k
+        settle(h, [a, b], 0.2)
 
-    setattr(obj, name, wrapper)
-    try:
-        yield sink
-    finally:
-        delattr(obj, name)
+        # Attach at a free leaf port 4, then Undo.
+        att_a, att_b, att_server = [], [], []
+        for _ in range(edits):
+            d0 = h.session.design
+            leaf_mod = next(m.id for m in reversed(d0.modules) if 4 in d0.free_ports(m.id))
+            marker = next(x for x in a.scene_names("/design") if x.endswith("/port4")
+                          and (f"/{leaf_mod}/" in x or f"/{leaf_mod}:" in x) and a.is_visible(x))
+            n0 = acks(a)
+            a.click_scene_node(marker)
+            a.wait_for(lambda: acks(a) > n0, timeout=30)
+            settle(h, [a, b], 0.1)
+            new_id = d0.new_module_id()
+            aim0, met0 = md(a, "**AIM**"), md(a, "| metric |")
 
+            def arrived(c):
+                return (link_name(c, new_id, "base") is not None and link_name(c, new_id, "end") is not None
+                        and md(c, "**AIM**") not in (aim0, None) and md(c, "| metric |") not in (met0, None))
 
-def slider_element(c: ViserTestClient):
-    return c.gui_by_label(SLIDER, type="slider")
-
-
-def set_slider(c: ViserTestClient, el, degrees: float) -> None:
-    try:
-        c.set_gui_value(el, float(degrees))
-    except RuntimeError:  # inside a collapsed/hidden folder: a user would open it first
-        c.set_gui_value(el, float(degrees), force=True)
-
-
-# --------------------------------------------------------------- measurements
-def measure_connect(h: DesignerHarness, n_axes: int, timeout: float) -> dict:
-    t0 = time.perf_counter()
-    c = ViserTestClient.connect(h.port, timeout=timeout)
-    t_replay = time.perf_counter() - t0
-    b_replay, m_replay = c.bytes_received, c.messages_received
-    c.wait_for(lambda: c.gui_by_label("Attach", type="button") and aim_md(c) and metrics_md(c)
-               and len(c.gui_elements("slider")) >= n_axes, timeout=timeout, message="the panel")
-    t_panel = time.perf_counter() - t0
-    b_panel, m_panel = c.bytes_received, c.messages_received
-    c.wait_idle(quiet=0.3, timeout=timeout)
-    counts = type_counts(c.messages)
-    out = dict(t_replay=t_replay, t_panel=t_panel, b_replay=b_replay, m_replay=m_replay,
-               b_panel=b_panel, m_panel=m_panel, b_total=c.bytes_received, m_total=c.messages_received,
-               mesh_msgs=n_mesh(counts), counts=counts)
-    c.close()
+            with Timed(h.session, "_changed") as tm:
+                t = time.perf_counter()
+                a.click_button("Attach")
+                a.wait_for(lambda: arrived(a), timeout=60)
+                att_a.append(time.perf_counter() - t)
+                b.wait_for(lambda: arrived(b), timeout=60)
+                att_b.append(time.perf_counter() - t)
+                settle(h, [a, b], 0.1)
+            att_server += tm.times
+            n0 = acks(a)
+            a.click_button("Undo")
+            a.wait_for(lambda: acks(a) > n0 and link_name(a, new_id, "base") is None, timeout=60)
+            settle(h, [a, b], 0.2)
+        out.update(attach_a=att_a, attach_b=att_b, attach_server=att_server)
+        a.close()
+        b.close()
     return out
 
 
-def measure_edits(h: DesignerHarness, a, b, n_edits: int, leaf: str, timeout: float) -> dict:
-    """Attach a robmat by port 1 at ``leaf``:4 from page ``a`` (click port, click
-    Attach), then press Undo; ``b`` is a second, observing browser."""
-    ca, cb = a.client, b.client
-    s = h.session
-    lat_a, lat_b, undo_a, undo_b = [], [], [], []
-    bytes_att, bytes_undo, bytes_att_b, mesh_att, mesh_undo, msgs_att, msgs_undo = [], [], [], [], [], [], []
-    server_att, server_undo, save_t = [], [], []
-    att_counts = Counter()
-    for _ in range(n_edits):
-        a.click_port(leaf, 4)  # selection: outside the timing
-        h.settle()
-        new_id = s.design.new_module_id()
-        new_nodes = (f"/design/{new_id}/base/mesh", f"/design/{new_id}/end/mesh")
-        aim0, met0 = aim_md(ca), metrics_md(ca)
-        ma, mb = ca.mark(), cb.mark()
-
-        def arrived(c):
-            return (all(c.has_scene_node(x) for x in new_nodes) and aim_md(c) not in (aim0, None)
-                    and metrics_md(c) not in (met0, None))
-
-        changed: list = []
-        with timed_method(s, "_changed", changed), timed_method(s, "save_now", save_t):
-            t0 = time.perf_counter()
-            ca.click_button("Attach")
-            ca.wait_for(lambda: arrived(ca), timeout=timeout, message="attach at page A")
-            lat_a.append(time.perf_counter() - t0)
-            cb.wait_for(lambda: arrived(cb), timeout=timeout, message="attach at page B")
-            lat_b.append(time.perf_counter() - t0)
-            h.settle(quiet=0.2)
-        server_att += changed
-        msgs = ca.messages_since(ma)
-        cnt = type_counts(msgs)
-        att_counts += cnt
-        bytes_att.append(ca.bytes_since(ma))
-        bytes_att_b.append(cb.bytes_since(mb))
-        mesh_att.append(n_mesh(cnt))
-        msgs_att.append(len(msgs))
-
-        ma = ca.mark()
-
-        def undone(c):
-            return (not any(c.has_scene_node(x) for x in new_nodes) and aim_md(c) == aim0
-                    and metrics_md(c) == met0)
-
-        changed = []
-        with timed_method(s, "_changed", changed), timed_method(s, "save_now", save_t):
-            t0 = time.perf_counter()
-            ca.click_button("Undo")
-            ca.wait_for(lambda: undone(ca), timeout=timeout, message="undo at page A")
-            undo_a.append(time.perf_counter() - t0)
-            cb.wait_for(lambda: undone(cb), timeout=timeout, message="undo at page B")
-            undo_b.append(time.perf_counter() - t0)
-            h.settle(quiet=0.2)
-        server_undo += changed
-        msgs = ca.messages_since(ma)
-        bytes_undo.append(ca.bytes_since(ma))
-        mesh_undo.append(n_mesh(type_counts(msgs)))
-        msgs_undo.append(len(msgs))
-    return dict(lat_a=lat_a, lat_b=lat_b, undo_a=undo_a, undo_b=undo_b, bytes_att=bytes_att,
-                bytes_att_b=bytes_att_b, bytes_undo=bytes_undo, mesh_att=mesh_att, mesh_undo=mesh_undo,
-                msgs_att=msgs_att, msgs_undo=msgs_undo, server_att=server_att, server_undo=server_undo,
-                save_t=save_t, att_counts=att_counts)
+def measure(sizes, shape, moves, drag_s, edits) -> list[dict]:
+    rows = []
+    for n in sizes:
+        print(f"[{shape} of {n} modules ...]", file=sys.stderr, flush=True)
+        rows.append(run_size(n, shape, moves, drag_s, edits))
+    return rows
 
 
-def last_link(design: Design) -> tuple[str, int]:
-    """The scene name and model index of the deepest leaf's end link."""
-    model = model_of(design)
-    i = max(i for i, l in enumerate(model.links) if l.module == design.modules[-1].id)
-    l = model.links[i]
-    return f"/design/{l.module}/{design.type_of(l.module).links[l.index].name}", i
+def summarise(r: dict) -> dict:
+    return {
+        "move": f"{ms(r['move_lat'])} ms ({ms(r['move_server'])})",
+        "drag": f"{r['drag_poses_per_s']:.0f}",
+        "msgs": f"{statistics.median(r['move_msgs']):.0f}",
+        "attach": f"{ms(r['attach_a'])} / {ms(r['attach_b'])} ms",
+        "open": f"{r['open_kib']:,.0f} KiB",
+    }
 
 
-def measure_sliders(h: DesignerHarness, a, n_moves: int, burst: int, timeout: float) -> dict:
-    c = a.client
-    s = h.session
-    el = slider_element(c)
-    name, _ = last_link(s.design)
-    lat, nbytes, nmsgs, mesh, moved_frames, server = [], [], [], [], [], []
-    for i in range(n_moves):
-        before = c.world_transform(name)
-        m = c.mark()
-        with timed_method(s, "_changed", server):
-            t0 = time.perf_counter()
-            set_slider(c, el, 10.0 + 0.5 * i * (1 if i % 2 else -1))
-            c.wait_for(lambda: not np.allclose(c.world_transform(name), before, atol=1e-7),
-                       timeout=timeout, message="the leaf's new pose")
-            lat.append(time.perf_counter() - t0)
-            c.wait_idle(quiet=0.1, timeout=timeout)
-        msgs = c.messages_since(m)
-        cnt = type_counts(msgs)
-        nbytes.append(c.bytes_since(m))
-        nmsgs.append(len(msgs))
-        mesh.append(n_mesh(cnt))
-        moved_frames.append(cnt.get("SetPositionMessage", 0))
-
-    # Burst: `burst` moves back to back, until the last one's pose is shown.
-    _, idx = last_link(s.design)
-    values = [60.0 + 0.5 * k for k in range(burst)]
-    d_last = s.design.set_joint_values({SLIDER: float(np.radians(values[-1]))})
-    T_last = model_of(d_last).fk(d_last.q_vector())[idx]
-    n_server: list = []
-    with timed_method(s, "_changed", n_server):
-        t0 = time.perf_counter()
-        for v in values:
-            set_slider(c, el, v)
-        c.wait_for(lambda: np.allclose(c.world_transform(name), T_last, atol=1e-5), timeout=timeout,
-                   message="the burst's last pose")
-        t_burst = time.perf_counter() - t0
-        c.wait_idle(quiet=0.2, timeout=timeout)
-    return dict(lat=lat, bytes=nbytes, msgs=nmsgs, mesh=mesh, moved_frames=moved_frames, server=server,
-                t_burst=t_burst, burst=burst, burst_server_changes=len(n_server))
+ROWS = [
+    ("move", "slider move -> leaf pose at a page (of which server time)", "<= 10 ms at 64, <= 25 ms at 256"),
+    ("drag", "distinct poses/s while dragging", ">= 60 at 256"),
+    ("msgs", "messages per root-axis slider move", "proportional to the axes moved"),
+    ("attach", "attach -> page A / page B", "<= 25 ms at 64, <= 60 ms at 256"),
+    ("open", "bytes to open the page", "<= 300 KiB at 256"),
+]
 
 
-def profile_server(h: DesignerHarness, leaf: str, top: int = 25) -> str:
-    """cProfile Session.attach + undo and a few joint moves called from this
-    thread (everything up to queueing the messages; viser's serialisation runs
-    on its event-loop thread and is not in here)."""
-    s = h.session
-    out = io.StringIO()
-    for title, fn in (
-        ("attach + undo (x2), called directly on the session", lambda: [(s.attach("robmat", 1, (leaf, 4)), s.undo())
-                                                                        for _ in range(2)]),
-        ("10 joint moves of J1_q1 (set_joint_values)", lambda: [s.set_joint_values({SLIDER: 0.01 * k})
-                                                                 for k in range(1, 11)]),
-    ):
-        pr = cProfile.Profile()
-        t0 = time.perf_counter()
-        pr.enable()
-        fn()
-        pr.disable()
-        dt = time.perf_counter() - t0
-        h.settle(quiet=0.3)
-        print(f"\n--- profile: {title}: {dt:.2f} s wall", file=out)
-        st = pstats.Stats(pr, stream=out)
-        st.sort_stats("cumulative").print_stats(top)
-        st.sort_stats("tottime").print_stats(12)
-    return out.getvalue()
+def table(results: dict[str, list[dict]]) -> str:
+    sizes = [r["n"] for r in next(iter(results.values()))]
+    head = "| figure | " + " | ".join(f"{n} modules" for n in sizes) + " | target |"
+    lines = [head, "|---" + "|---:" * len(sizes) + "|---|"]
+    for key, label, target in ROWS:
+        for version, rows in results.items():
+            cells = [summarise(r)[key] for r in rows]
+            lines.append(f"| {label}, {version} | " + " | ".join(cells) + f" | {target} |")
+    return "\n".join(lines)
 
 
-# --------------------------------------------------------------- main
-def run_size(n: int, shape: str, n_edits: int, n_moves: int, burst: int, profile: bool) -> dict:
-    design = build_design(n, shape)
-    model = model_of(design)
-    timeout = 30.0 + n * 0.5
-    t0 = time.perf_counter()
-    h = DesignerHarness(design, timeout=timeout)
-    t_start = time.perf_counter() - t0
-    try:
-        cold = measure_connect(h, design.n_axes, timeout)  # the first browser computes the metrics
-        conn = measure_connect(h, design.n_axes, timeout)
-        conn["t_panel_cold"] = cold["t_panel"]
-        a, b = h.page(), h.page()
-        leaf = design.modules[-1].id
-        edits = measure_edits(h, a, b, n_edits, leaf, timeout)
-        sliders = measure_sliders(h, a, n_moves, burst, timeout)
-        prof = profile_server(h, leaf) if profile else None
-    finally:
-        h.close()
-    return dict(n=n, links=len(model.links), dof=design.n_axes, t_start=t_start, conn=conn, edits=edits,
-                sliders=sliders, profile=prof)
-
-
-def kib(x: float) -> str:
-    return f"{x / 1024:,.0f}" if x >= 10 * 1024 else f"{x / 1024:,.1f}"
-
-
-def print_tables(rows: list[dict], shape: str) -> str:
-    lines = []
-    lines.append(f"Opening the page (a fresh browser; {shape}s of N robmat modules)\n")
-    lines.append("| N | links | dof | server start [s] | replay [KiB / msgs] | + panel [KiB / msgs] | all [KiB / msgs] | meshes sent | to ReplayDone [s] | to panel [s] | first browser to panel [s] |")
-    lines.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for r in rows:
-        c = r["conn"]
-        lines.append(f"| {r['n']} | {r['links']} | {r['dof']} | {r['t_start']:.2f} | {kib(c['b_replay'])} / {c['m_replay']} | "
-                     f"{kib(c['b_panel'])} / {c['m_panel']} | {kib(c['b_total'])} / {c['m_total']} | {c['mesh_msgs']} | "
-                     f"{c['t_replay']:.2f} | {c['t_panel']:.2f} | {c['t_panel_cold']:.2f} |")
-    lines.append("")
-    lines.append("Edits: click Attach at a free leaf port, then Undo (two browsers connected); times median / max [ms]\n")
-    lines.append("| N | attach -> page A | attach -> page B | server _changed attach | undo -> page A | undo -> page B | server _changed undo | autosave | KiB per attach (A / B) | msgs per attach | meshes per attach | KiB / msgs / meshes per undo |")
-    lines.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for r in rows:
-        e = r["edits"]
-        lines.append(
-            f"| {r['n']} | {fmt_ms(e['lat_a'])} | {fmt_ms(e['lat_b'])} | {fmt_ms(e['server_att'])} | "
-            f"{fmt_ms(e['undo_a'])} | {fmt_ms(e['undo_b'])} | {fmt_ms(e['server_undo'])} | {fmt_ms(e['save_t'])} | "
-            f"{kib(statistics.median(e['bytes_att']))} / {kib(statistics.median(e['bytes_att_b']))} | "
-            f"{statistics.median(e['msgs_att']):.0f} | {max(e['mesh_att'])} | "
-            f"{kib(statistics.median(e['bytes_undo']))} / {statistics.median(e['msgs_undo']):.0f} / {max(e['mesh_undo'])} |")
-    lines.append("")
-    lines.append(f"Slider moves of {SLIDER} (root axis; every link moves); times median / max [ms]\n")
-    lines.append("| N | move -> leaf pose at page | server _changed | closed loop [updates/s] | KiB per move | msgs per move | frames moved | meshes per move | burst: moves sent | until last pose [s] | moves/s absorbed | server pose updates | pose updates/s |")
-    lines.append("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for r in rows:
-        s = r["sliders"]
-        lines.append(
-            f"| {r['n']} | {fmt_ms(s['lat'])} | {fmt_ms(s['server'])} | {1 / statistics.median(s['lat']):.1f} | "
-            f"{kib(statistics.median(s['bytes']))} | "
-            f"{statistics.median(s['msgs']):.0f} | {statistics.median(s['moved_frames']):.0f} | {max(s['mesh'])} | "
-            f"{s['burst']} | {s['t_burst']:.2f} | {s['burst'] / s['t_burst']:.1f} | "
-            f"{s['burst_server_changes']} | {s['burst_server_changes'] / s['t_burst']:.1f} |")
-    text = "\n".join(lines)
-    print(text)
-    return text
+def run_before(rev: str, args) -> list[dict]:
+    """Run this script on the designer as of ``rev`` (git archive), in a subprocess."""
+    tmp = tempfile.mkdtemp(prefix="bench-web-before-")
+    archive = subprocess.run(["git", "archive", rev, "designer", "static_meshes", "examples"], cwd=ROOT,
+                             capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--json", "--sizes", args.sizes, "--shape", args.shape,
+           "--moves", str(args.moves), "--drag", str(args.drag), "--edits", str(args.edits)]
+    env = dict(os.environ, PYTHONPATH=tmp)
+    p = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"the before run failed:\n{p.stderr[-3000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--sizes", default="8,64,256", help="comma-separated module counts")
+    ap.add_argument("--sizes", default="8,64,256")
     ap.add_argument("--shape", choices=("tree", "chain"), default="tree")
-    ap.add_argument("--edits", type=int, default=5, help="attach + undo pairs per size")
-    ap.add_argument("--moves", type=int, default=20, help="single slider moves per size")
-    ap.add_argument("--burst", type=int, default=30, help="back-to-back slider moves for the throughput")
-    ap.add_argument("--profile", action="store_true", help="cProfile the server side at the largest size")
-    args = ap.parse_args(argv)
-    sizes = [int(x) for x in args.sizes.split(",") if x]
-    rows = []
-    for n in sizes:
-        t0 = time.perf_counter()
-        print(f"[{args.shape} of {n} modules ...]", file=sys.stderr, flush=True)
-        r = run_size(n, args.shape, args.edits, args.moves, args.burst, args.profile and n == max(sizes))
-        print(f"[... {time.perf_counter() - t0:.0f} s]", file=sys.stderr, flush=True)
-        rows.append(r)
-    print()
-    print_tables(rows, args.shape)
-    big = rows[-1]
-    print("\nmessage types per attach at N=%d (page A, summed over %d attaches):" % (big["n"], args.edits))
-    print(", ".join(f"{k}: {v}" for k, v in big["edits"]["att_counts"].most_common()))
-    for r in rows:
-        if r["profile"]:
-            print(f"\n===== server-side profile, N={r['n']} =====")
-            print(r["profile"])
+    ap.add_argument("--moves", type=int, default=15)
+    ap.add_argument("--drag", type=float, default=3.0, help="seconds of dragging")
+    ap.add_argument("--edits", type=int, default=4)
+    ap.add_argument("--before", metavar="REV", help="also run on this git revision and print both")
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    import warnings
+
+    warnings.filterwarnings("ignore")
+    sizes = [int(x) for x in a.sizes.split(",")]
+    if a.json:
+        print(json.dumps(measure(sizes, a.shape, a.moves, a.drag, a.edits)))
+        return 0
+    results = {}
+    if a.before:
+        print(f"[before: {a.before}]", file=sys.stderr, flush=True)
+        results[f"before ({a.before})"] = run_before(a.before, a)
+    print("[after: this tree]", file=sys.stderr, flush=True)
+    results["after"] = measure(sizes, a.shape, a.moves, a.drag, a.edits)
+    print(f"{a.shape}s of N robmat modules; medians; page B observes what page A does\n")
+    print(table(results))
     return 0
 
 

@@ -71,6 +71,52 @@ class Change:
 Listener = Callable[[Change], None]
 
 
+class _Saver:
+    """A thread that writes the newest design handed to it to the autosave
+    file (serialised and written without the session lock: a design is an
+    immutable value). A failed write warns; the design stays in memory."""
+
+    def __init__(self, session: "Session"):
+        self._session = session
+        self._cond = threading.Condition()
+        self._latest: tuple | None = None  # (design, title, due)
+        self._writing = False
+        threading.Thread(target=self._loop, name="designer-autosave", daemon=True).start()
+
+    def submit(self, design, title, delay: float) -> None:
+        with self._cond:
+            due = time.monotonic() + delay
+            if self._latest is not None:
+                due = min(due, self._latest[2])  # a pending write keeps its time (a throttle)
+            self._latest = (design, title, due)
+            self._cond.notify_all()
+
+    def wait(self, timeout: float) -> bool:
+        with self._cond:
+            return self._cond.wait_for(lambda: self._latest is None and not self._writing, timeout)
+
+    def _loop(self) -> None:
+        while True:
+            with self._cond:
+                while self._latest is None or self._latest[2] > time.monotonic():
+                    wait = None if self._latest is None else max(0.0, self._latest[2] - time.monotonic())
+                    self._cond.wait(wait)
+                design, title, _ = self._latest
+                self._latest = None
+                self._writing = True
+            try:
+                self._session._autosave.write(dumps(design_document(design, title=title)))
+            except OSError as e:
+                s = self._session
+                s._warn(f"autosave to {s.autosave_path} failed: {e.strerror or e}; the design is kept in memory")
+            except Exception as e:  # noqa: BLE001 - a saver must never die silently
+                self._session._warn(f"autosave failed ({type(e).__name__}: {e}); the design is kept in memory")
+            finally:
+                with self._cond:
+                    self._writing = False
+                    self._cond.notify_all()
+
+
 class Session:
     def __init__(
         self,
@@ -98,9 +144,10 @@ class Session:
         self._autosave = autosave if isinstance(autosave, AutosaveFile) else (AutosaveFile(autosave) if autosave else None)
         self.autosave_path = self._autosave.path if self._autosave else None
         self._pose_save_interval = pose_save_interval
-        self._save_timer: threading.Timer | None = None
+        self._saver: _Saver | None = None
         self._derived: dict[str, object] = {}
         self._metrics_cache: dict[tuple, dict] = {}
+        self._metrics_lock = threading.Lock()
         self.warnings: list[str] = []
         self._warning_listeners: list[Callable[[str], None]] = []
         self.title: str | None = None
@@ -140,18 +187,25 @@ class Session:
         return self.derived("aim", build_aim)
 
     def metrics(self) -> dict:
-        """Metrics of the current design. They depend on structure only, so
-        they are kept per structure (pose changes, undo and redo reuse them)."""
-        d = self._design
+        """Metrics of the current design (see :meth:`metrics_of`)."""
+        return self.metrics_of(self._design)
+
+    def metrics_of(self, d: Design) -> dict:
+        """Metrics of ``d``. They depend on structure only, so they are kept
+        per structure (pose changes, undo and redo reuse them). Safe to call
+        without the session lock (a design is immutable; views compute them
+        off the edit path)."""
         key = (id(d.catalog), d.modules, d.connections, tuple(r for r, _ in d.roots))
-        cache = self._metrics_cache
-        if key in cache:
-            cache[key] = cache.pop(key)  # most recently used last
-            return cache[key]
+        with self._metrics_lock:
+            cache = self._metrics_cache
+            if key in cache:
+                cache[key] = cache.pop(key)  # most recently used last
+                return cache[key]
         val = metrics(d)
-        cache[key] = val
-        while len(cache) > 64:
-            cache.pop(next(iter(cache)))
+        with self._metrics_lock:
+            cache[key] = val
+            while len(cache) > 64:
+                cache.pop(next(iter(cache)))
         return val
 
     def poses(self) -> np.ndarray:
@@ -187,17 +241,14 @@ class Session:
             return after
 
     def _changed(self, change: Change) -> None:
-        """Tell every listener (one failing listener does not stop the others
-        or undo the edit), then autosave."""
+        """Autosave (handed to the saver first), then tell every listener (one
+        failing listener does not stop the others or undo the edit)."""
+        self._schedule_save(immediate=change.kind == "structure")
         for fn in list(self._listeners):
             try:
                 fn(change)
             except Exception as e:  # a view's bug must not lose or half-apply the edit
                 self._warn(f"a view failed to show the change ({type(e).__name__}: {e})")
-        try:
-            self._schedule_save(immediate=change.kind == "structure")
-        except OSError as e:
-            self._warn(f"autosave to {self.autosave_path} failed: {e.strerror or e}; the design is kept in memory")
 
     def _warn(self, message: str) -> None:
         self.warnings.append(message)
@@ -338,39 +389,33 @@ class Session:
 
     # --------------------------------------------------------- autosave
     def _schedule_save(self, immediate: bool) -> None:
-        if self.autosave_path is None:
+        """Hand the design to the saver thread: at once after a structural edit,
+        at most every ``pose_save_interval`` seconds while joints move. The
+        file is written off the edit path (serialising a few hundred modules
+        and fsync take tens of milliseconds), always the newest design."""
+        if self._autosave is None:
             return
-        if immediate or self._pose_save_interval <= 0:
-            if self._save_timer is not None:
-                self._save_timer.cancel()
-                self._save_timer = None
-            self.save_now()
-            return
-        if self._save_timer is None:
-            t = threading.Timer(self._pose_save_interval, self._timer_save)
-            t.daemon = True
-            self._save_timer = t
-            t.start()
-
-    def _timer_save(self) -> None:
-        with self._lock:
-            self._save_timer = None
-            self.save_now()
+        if self._saver is None:
+            self._saver = _Saver(self)
+        self._saver.submit(self._design, self.title, 0.0 if immediate else self._pose_save_interval)
 
     def save_now(self) -> None:
-        """Write the design to the autosave file atomically (temp file + rename)."""
+        """Write the design to the autosave file now, atomically (temp file + rename)."""
         if self._autosave is None:
             return
         with self._lock:
             self._autosave.write(self.design_json())
 
-    def flush(self) -> None:
-        """Write any pending (throttled) autosave now."""
-        with self._lock:
-            if self._save_timer is not None:
-                self._save_timer.cancel()
-                self._save_timer = None
+    def flush(self, timeout: float = 30.0) -> None:
+        """Write any pending autosave now and wait until it is on disk."""
+        if self._autosave is None:
+            return
+        if self._saver is None:
             self.save_now()
+            return
+        with self._lock:
+            self._saver.submit(self._design, self.title, 0.0)
+        self._saver.wait(timeout)
 
     @classmethod
     def restore_or(cls, fallback: Callable[[], Design], *, autosave: str | Path | AutosaveFile | None,

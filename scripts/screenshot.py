@@ -26,9 +26,6 @@ from pathlib import Path
 
 from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
 
-LINKS = [f"/design/m{i}/{link}" for i in range(1, 5) for link in ("base", "end")]
-
-
 def _vec(text: str) -> tuple[float, float, float]:
     v = tuple(float(x) for x in text.split(","))
     if len(v) != 3:
@@ -70,7 +67,9 @@ def main(argv: list[str] | None = None) -> int:
                 page.on("console", lambda m: console.append((m.type, m.text)))
                 page.on("pageerror", lambda e: console.append(("pageerror", str(e))))
                 page.goto(h.url)
-                links = LINKS if not args.example else ["/design"]
+                ref = h.page()  # the scene's names, as a second tab sees them
+                links = ref.link_nodes() or ["/design"]
+                ref.client.close()
                 page.wait_for_function(
                     "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
                     arg=links, timeout=60_000)

@@ -71,14 +71,14 @@ def main() -> dict:
     with DesignerHarness(timeout=20.0) as h:
         page = h.page()
 
-        def mesh_nodes():
-            found = [n for n in page.client.scene_names("/design") if n.endswith("/mesh")]
+        def mesh_nodes():  # links drawn with their mesh (instances of the batched link meshes)
+            found = page.mesh_instances()
             return found if len(found) >= DEFAULT_DESIGN_MESHES else None
 
         try:
             nodes = page.client.wait_for(mesh_nodes, timeout=20.0)
         except TimeoutError:
-            nodes = [n for n in page.client.scene_names("/design") if n.endswith("/mesh")]
+            nodes = page.mesh_instances()
         report["page_mesh_nodes"] = len(nodes)
         report["page_links"] = len(page.link_nodes())
         report["examples"] = h.app.example_names()

@@ -33,8 +33,6 @@ from designer.testing import DesignerHarness  # noqa: E402
 # On 2 cores the page spends several seconds compiling shaders after load.
 SLOW = 60_000  # ms
 
-LINKS = [f"/design/m{i}/{link}" for i in range(1, 5) for link in ("base", "end")]
-
 # Read a node's pose from the browser's three.js scene: the object's world
 # matrix with the root's display rotation (viser's +Z-up root node "")
 # taken off, so it is in the same frame as the server's scene poses.
@@ -99,16 +97,23 @@ def browser_page(harness):
 
 def test_page_shows_design_and_drives_an_edit(harness, browser_page):
     page = browser_page
+    # A websocket client (as a second tab) to read the server's scene: its names and poses.
+    ref = harness.page()
+    frames = ref.link_frames()  # (module, link) -> scene name (the scene mirrors the kinematic tree)
+    links = sorted(frames.values())
+    assert len(links) == 8
     page.goto(harness.url)
 
     # The client connects and the scene arrives: the design's link frames are
-    # three.js objects in the browser's scene.
+    # three.js objects in the browser's scene, and so are the batched link
+    # meshes and a free port's marker.
     page.wait_for_function(
         "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
-        arg=LINKS, timeout=SLOW)
+        arg=links, timeout=SLOW)
     names = page.evaluate("() => Object.keys(window.__viserMutable.nodeRefFromName)")
-    for n in ("/design/m1/base", "/design/m4/end", "/design/m2/base/port1"):
-        assert n in names
+    meshes = {g for g, _k, _c in ref.mesh_instances().values()}
+    for n in (frames[("m1", "base")], frames[("m4", "end")], ref.port_marker("m2", 1), *meshes):
+        assert n in names, n
 
     # The server sees the browser.
     wait_until(lambda: harness.app.server.get_clients(), 10, "the server sees no connected client")
@@ -122,9 +127,7 @@ def test_page_shows_design_and_drives_an_edit(harness, browser_page):
     table.first.wait_for(state="visible", timeout=SLOW)
     assert "L8" in table.first.inner_text()
 
-    # A websocket client (as a second tab) to read the server's scene poses.
-    ref = harness.page()
-    before = browser_pose(page, "/design/m1/end")
+    before = browser_pose(page, frames[("m1", "end")])
     np.testing.assert_allclose(before, ref.link_pose("m1", "end"), atol=1e-6)
     assert not np.any(harness.session.design.q_vector())
 
@@ -138,17 +141,16 @@ def test_page_shows_design_and_drives_an_edit(harness, browser_page):
     # ... and the browser's three.js scene follows the server's new poses.
     # (Our websocket client receives the new poses as the browser does.)
     wait_until(lambda: not np.allclose(ref.link_pose("m1", "end"), before, atol=1e-6), 30,
-               "the server did not move /design/m1/end after Random pose")
+               "the server did not move m1:end after Random pose")
     harness.settle(ref)
     server_after = ref.link_pose("m1", "end")
 
     def browser_matches():
-        return np.allclose(browser_pose(page, "/design/m1/end"), server_after, atol=1e-6)
+        return np.allclose(browser_pose(page, frames[("m1", "end")]), server_after, atol=1e-6)
 
-    wait_until(browser_matches, 30, "the browser's /design/m1/end did not move to the server's new pose")
-    for link in LINKS:
-        m, l = link.split("/")[2:]
-        np.testing.assert_allclose(browser_pose(page, link), ref.link_pose(m, l), atol=1e-6)
+    wait_until(browser_matches, 30, "the browser's m1:end did not move to the server's new pose")
+    for (m, l), name in frames.items():
+        np.testing.assert_allclose(browser_pose(page, name), ref.link_pose(m, l), atol=1e-6)
 
     # The browser (not only our websocket client) is still connected, and the
     # page logged no errors.

@@ -202,7 +202,7 @@ def test_the_page_turns_colliding_links_red_and_names_the_pair_while_a_slider_mo
         page = h.page()
 
         def color(module, link):
-            return tuple(page.client.scene_node(f"/design/{module}/{link}/mesh").props["color"])
+            return page.link_color(module, link)
 
         def listed():
             return next(m for m in page.client.markdown_contents() if m.startswith("**Collisions**"))

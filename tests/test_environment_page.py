@@ -34,7 +34,7 @@ def test_add_drag_resize_and_remove_an_obstacle_in_the_page():
         assert np.allclose(page.obstacle_pose(name), path[-1], atol=1e-6)
         listed = text(page, "**Collisions**")
         assert "obstacle 'box1'" in listed and "m2.end (L4)" in listed
-        red = tuple(page.client.scene_node("/design/m2/end/mesh").props["color"])
+        red = page.link_color("m2", "end")
         assert red == (230, 30, 30)
         h.session.flush()  # autosaved like any other edit (moves are written at most twice a second)
         saved = json.loads(h.autosave.read_text())
@@ -42,7 +42,7 @@ def test_add_drag_resize_and_remove_an_obstacle_in_the_page():
         page.press("Undo")  # the whole drag
         assert np.allclose(h.session.design.env.obstacle(name).T_world, start)
         assert text(page, "**Collisions**") == "**Collisions**: none"
-        assert tuple(page.client.scene_node("/design/m2/end/mesh").props["color"]) != (230, 30, 30)
+        assert page.link_color("m2", "end") != (230, 30, 30)
         # Resize it: a box of 5 cm.
         el = page.client.gui_by_label("Box size (m)")
         page._do(lambda: page.client.set_gui_value(el, (0.05, 0.05, 0.05)), "resizing")

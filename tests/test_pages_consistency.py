@@ -134,7 +134,7 @@ def test_a_trusted_catalog_folders_meshes_are_shown(tmp_path):
     with DesignerHarness(session=session) as h:
         page = h.page()
         page.upload("probe.json", _design_naming_mesh("probe.stl"))
-        page.client.wait_for(lambda: page.client.has_scene_node("/design/p1/tool/mesh"))
+        page.client.wait_for(lambda: ("p1", "tool") in page.mesh_instances())
 
 
 def test_a_click_on_a_port_another_page_just_took_is_answered():
@@ -144,7 +144,8 @@ def test_a_click_on_a_port_another_page_just_took_is_answered():
         b.attach("tool", 1)
         h.settle()
         # Page a's click was on its way as the marker went: the designer still answers it.
-        why = a._do(lambda: a.client.click_scene_node("/design/m2/base/port1", force=True), "a late click",
+        marker = a.link_node("m2", "base") + "/port1"
+        why = a._do(lambda: a.client.click_scene_node(marker, force=True), "a late click",
                     expect_refusal=True)
         assert "port m2:1 is no longer free" in why
         assert ("m2", 1) not in a.free_port_markers()

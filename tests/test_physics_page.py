@@ -17,6 +17,7 @@ def chart(page) -> str:
 def test_the_physics_view_follows_edits_and_slider_moves():
     with DesignerHarness(fig4_chain(2)) as h:
         page = h.page()
+        h.settle()
         text = physics(page)
         assert "**Mass**: 2.000 kg" in text and "**Worst axis**: J1_q2" in text and "it holds this pose" in text
         bars = re.findall(r'<rect [^>]*fill="(#[0-9a-f]{6})"', chart(page))
@@ -26,6 +27,7 @@ def test_the_physics_view_follows_edits_and_slider_moves():
         h.settle()
         assert chart(page) != before  # the bars follow the pose
         page.open_example("fig4_six_chain")
+        h.settle()  # the Physics view follows each change a moment later (off the edit path)
         text = physics(page)
         assert "**Mass**: 3.000 kg" in text and "it cannot hold this pose" in text
         assert "#d62728" in chart(page)  # an axis over its limit is red

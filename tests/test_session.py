@@ -42,6 +42,7 @@ def test_autosave_and_restore(tmp_path):
     path = tmp_path / "a.json"
     s = Session(fig4_chain(2), autosave=path)
     s.attach("tool", 1, ("m4", 1))
+    s.flush()  # written by the saver thread, off the edit path
     assert len(json.loads(path.read_text())["modules"]) == 5
     s.set_joint_values({"J1_q1": 0.25})
     s.flush()
@@ -77,6 +78,7 @@ def test_failing_autosave_keeps_the_edit_and_warns(tmp_path):
     s.on_warning(warned.append)
     s.subscribe(lambda ch: seen.append(ch))
     s.attach("tool", 1, ("m2", 1))
+    s.flush()  # the file is written off the edit path
     assert len(s.design.modules) == 3 and len(seen) == 1
     assert warned and "autosave" in warned[0]
 

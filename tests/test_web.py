@@ -45,8 +45,7 @@ def test_opens_on_default_design_with_paper_aim(harness):
     model = model_of(d)
     P = model.fk(d.q_vector())
     for i, l in enumerate(model.links):
-        name = f"/design/{l.module}/{d.type_of(l.module).links[l.index].name}"
-        assert np.allclose(page.client.world_transform(name), P[i], atol=1e-5)
+        assert np.allclose(page.link_pose(l.module, d.type_of(l.module).links[l.index].name), P[i], atol=1e-5)
 
 
 def test_build_fig3b_port_by_port_in_the_page():
@@ -91,17 +90,16 @@ def test_refusals_show_in_page_and_change_nothing(harness):
 def test_slider_moves_the_robot_live(harness):
     page = harness.page()
     page.open_example("fig4_two_chain")
-    name = "/design/m1/end"
-    T0 = page.client.world_transform(name)
+    T0 = page.link_pose("m1", "end")
     page.move_slider("J1_q1", 30.0)
-    T1 = page.client.world_transform(name)
+    T1 = page.link_pose("m1", "end")
     d = harness.session.design
     assert np.isclose(d.q_vector()[0], np.radians(30.0))
     model = model_of(d)
     assert np.allclose(T1, model.fk(d.q_vector())[model.index[LinkRef("m1", 1)]], atol=1e-5)
     assert not np.allclose(T0, T1)
     page.press("Reset pose")
-    assert np.allclose(page.client.world_transform(name), T0, atol=1e-5)
+    assert np.allclose(page.link_pose("m1", "end"), T0, atol=1e-5)
     assert page.slider_degrees("J1_q1") == 0.0
 
 
@@ -241,3 +239,21 @@ def test_autosave_survives_a_killed_server(tmp_path):
     finally:
         p.terminate()
         p.wait()
+
+
+def test_each_link_mesh_is_drawn_once_per_geometry_at_its_links_pose(harness):
+    page = harness.page()
+    page.open_example("fig5_platforms")
+    page.move_slider("J2_q1", 25.0)
+    harness.settle()
+    inst = page.mesh_instances()
+    d = harness.session.design
+    assert len(inst) == sum(len(d.type_of(m.id).links) for m in d.modules)
+    groups = {g for g, _k, _c in inst.values()}
+    assert len(groups) == 3  # platform plate, robmat base, robmat end: three geometries, sent once each
+    for (m, link), _ in inst.items():  # every instance sits where its link's frame is
+        assert np.allclose(page.mesh_pose(m, link), page.link_pose(m, link), atol=1e-5)
+    mesh_msgs = [x for x in page.client.messages if x.get("type") in ("MeshMessage", "BatchedMeshesMessage")
+                 and x["name"].startswith("/design")]  # (the floor and obstacles are drawn apart)
+    # Opening the example sent the platform's geometry; the robmat ones were sent once, at connect.
+    assert sorted(x["name"] for x in mesh_msgs) == sorted(groups)

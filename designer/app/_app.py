@@ -25,8 +25,15 @@ from ..core._meshes import MeshLibrary
 from ..examples import default_design
 from ..session import Change, Session
 from ._events import EventWorker, PageEvent, merge_slider_runs
+from ._graph_svg import graph_svg
 from ._guard import AccessPolicy, guarded_server
-from ._panel import ClientPanel, collisions_markdown, load_chart_svg, physics_markdown
+from ._panel import (
+    ClientPanel,
+    collisions_markdown,
+    load_chart_svg,
+    metrics_markdown,
+    physics_markdown,
+)
 from ._scene import SceneView
 
 # A browser may close while its panel is being built or refreshed; viser says
@@ -37,6 +44,7 @@ TOMBSTONE_S = 3.0
 """A taken port's marker stays (hidden) this long, so clicks already sent still get an answer."""
 
 ECHO_AFTER_S = 0.2
+PHYSICS_EVERY_S = 0.1
 """A page that has not moved a slider for this long is sent the design's value of it."""
 
 
@@ -67,6 +75,7 @@ class DesignerApp:
         self._epoch = 0
         self._epoch_md = self.server.gui.add_markdown("epoch 0", visible=False)
         self._panels: dict[int, ClientPanel] = {}
+        self._derived: tuple | None = None  # (design, (metrics markdown, graph svg))
         self.events = EventWorker(self._handle_events)
         self.scene = SceneView(self.server, meshes=self.meshes, on_port_click=self._port_clicked,
                                on_module_click=self._module_clicked, on_warning=self.session._warn,
@@ -145,6 +154,17 @@ class DesignerApp:
                 p = self._panels.get(cid)
                 if p is not None:
                     p.acknowledge(n, epoch=self._epoch)
+            self._flush()
+
+    def _flush(self) -> None:
+        """Send what is buffered now, rather than at the end of viser's 1/60 s
+        window (a slider move would otherwise wait for it on every update)."""
+        self.server.flush()
+        for p in list(self._panels.values()):
+            try:
+                p.client.flush()
+            except Exception:  # noqa: BLE001 - a browser that just went
+                pass
 
     def _apply_one(self, ev: PageEvent) -> None:
         if ev.kind == "connect":
@@ -157,6 +177,9 @@ class DesignerApp:
             return
         if ev.kind == "disconnect":
             self._panels.pop(ev.client_id, None)
+            return
+        if ev.kind == "task":
+            ev.run()
             return
         panel = self._panels.get(ev.client_id)
         if panel is None:  # the browser has gone (or its panel is not built yet)
@@ -247,18 +270,68 @@ class DesignerApp:
             moved = change.moved_axes()
             only = None if moved is None else set(moved)
             text = collisions_markdown(change.design, contacts, self._unchecked(change.design))
-            physics = self.physics_views(change.design, contacts)
             for panel in list(self._panels.values()):
                 try:
                     panel.refresh(structure=structure, only_axes=only)
                     panel.show_collisions(text)
-                    panel.show_physics(*physics)
                     if change.kind != "pose":
                         panel.show_environment()
                 except Exception as e:  # noqa: BLE001
                     problems.append(f"a page failed to show the change ({type(e).__name__}: {e})")
         for p in problems:
             self.session._warn(p)
+        # The Physics view follows a moment later (at most every PHYSICS_EVERY_S
+        # while a slider is dragged): statics and the load chart stay off the edit path.
+        self.events.schedule_once(("physics",), PHYSICS_EVERY_S, self._refresh_physics)
+        if structure:
+            self.refresh_derived()
+
+    # The views that take a while (metrics, the graph picture) are computed
+    # off the edit path, without the session lock, and shown when ready.
+    def derived_views(self, design: Design) -> tuple[str, str] | None:
+        """(metrics markdown, graph SVG) of ``design`` if already computed."""
+        hit = self._derived
+        return hit[1] if hit is not None and hit[0] is design else None
+
+    def refresh_derived(self) -> None:
+        design = self.session.design
+        if self.derived_views(design) is not None:
+            return
+        session = self.session
+
+        def compute():
+            return metrics_markdown(session.metrics_of(design)), graph_svg(design)
+
+        def then(result):
+            if isinstance(result, Exception):
+                self.session._warn(f"the metrics could not be computed ({type(result).__name__}: {result})")
+                return
+            self._derived = (design, result)
+            if self.session.design is not design:
+                if self.session.design.modules == design.modules and \
+                        self.session.design.connections == design.connections:
+                    self._derived = (self.session.design, result)  # the same structure (a pose moved since)
+                else:
+                    return  # another edit came meanwhile: its own job follows
+            with self.session.lock:
+                for panel in list(self._panels.values()):
+                    try:
+                        panel.show_derived(*result)
+                    except Exception:  # noqa: BLE001 - a gone browser
+                        pass
+            self._flush()
+
+        self.events.run_off_worker(compute, then)
+
+    def _refresh_physics(self) -> None:
+        with self.session.lock:
+            views = self.physics_views()
+            for panel in list(self._panels.values()):
+                try:
+                    panel.show_physics(*views)
+                except Exception:  # noqa: BLE001 - a gone browser
+                    pass
+        self._flush()
 
     def _contacts(self, design: Design, problems: list[str] | None = None) -> list:
         """The design's colliding pairs at its pose (one query per change)."""

@@ -29,7 +29,7 @@ from typing import Any, Callable, Sequence
 class PageEvent:
     """One thing a browser did (or a connect/disconnect)."""
 
-    kind: str  # "slider", "drag" (a transform handle), "action", "connect", "disconnect"
+    kind: str  # "slider", "drag" (a transform handle), "action", "task", "connect", "disconnect"
     client_id: int
     run: Callable[[], Any] | None = None  # "action": what to do
     key: Any = None  # "slider": which slider
@@ -54,6 +54,8 @@ class EventWorker:
         self._pending: dict[tuple[int, Any], int] = {}
         self._timers: dict[Any, tuple[float, Callable[[], Any]]] = {}  # key -> (due, fn)
         self._background: set[Any] = set()
+        self._jobs = 0  # computations running off the worker (run_off_worker)
+        self._job_pool = None
         self._busy = False
         self._stopped = False
         self.handled = 0
@@ -82,12 +84,49 @@ class EventWorker:
                 self._background.discard(key)
             self._cond.notify()
 
+    def schedule_once(self, key: Any, delay: float, fn: Callable[[], Any]) -> None:
+        """Like :meth:`schedule`, but a task already scheduled keeps its time
+        (a throttle: under a steady stream of changes it still runs every
+        ``delay`` seconds, with the newest ``fn``)."""
+        with self._cond:
+            due = self._timers.get(key, (time.monotonic() + delay, fn))[0]
+            self._timers[key] = (due, fn)
+            self._background.discard(key)
+            self._cond.notify()
+
     def pending(self, client_id: int, key: Any) -> bool:
         with self._cond:
             return self._pending.get((client_id, key), 0) > 0
 
     def _idle(self) -> bool:
-        return not self._queue and not self._busy and all(k in self._background for k in self._timers)
+        return (not self._queue and not self._busy and not self._jobs
+                and all(k in self._background for k in self._timers))
+
+    def run_off_worker(self, compute: Callable[[], Any], then: Callable[[Any], Any]) -> None:
+        """Run ``compute()`` on a separate thread, without any lock, then
+        ``then(result)`` back on the worker (in order with the events). For
+        views that take a while (metrics, the graph picture), so that an edit
+        is shown at once and they follow a moment later."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        with self._cond:
+            if self._stopped:
+                return
+            if self._job_pool is None:
+                self._job_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="designer-views")
+            self._jobs += 1
+
+        def job():
+            try:
+                result = compute()
+            except Exception as e:  # noqa: BLE001 - handed on
+                result = e
+            self.submit(PageEvent("task", -1, run=lambda: then(result), acknowledge=False))
+            with self._cond:
+                self._jobs -= 1
+                self._cond.notify_all()
+
+        self._job_pool.submit(job)
 
     def idle(self) -> bool:
         with self._cond:

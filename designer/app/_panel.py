@@ -23,7 +23,6 @@ from ..core import Design, DesignerError, EditError, PortRef
 from ..core._environment import new_design_environment
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
-from ._graph_svg import graph_svg
 
 if TYPE_CHECKING:
     from ._app import DesignerApp
@@ -151,6 +150,7 @@ class ClientPanel:
         self.sel = Selection()
         self._lock = threading.RLock()
         self._sliders: dict[tuple[str, int], viser.GuiSliderHandle] = {}
+        self._key_of_axis: dict[int, tuple[str, int]] = {}  # axis index -> slider key
         self._folders: dict[str, viser.GuiFolderHandle] = {}
         self._folder_types: dict[str, str] = {}
         self._sel_nodes: list = []
@@ -501,8 +501,11 @@ class ClientPanel:
                 else:
                     self.aim_md.content = (f"**AIM**: {len(aim.link_labels)} x {len(aim.joint_labels)}, too large to show "
                                            "as a table here; download it as AIM JSON from the Files tab.")
-                self.metrics_md.content = metrics_markdown(s.metrics())
-                self.graph_html.content = s.derived("graph_svg", graph_svg)
+                views = self.app.derived_views(d)
+                if views is not None:
+                    self.show_derived(*views)
+                else:  # computed off the edit path; shown when ready (DesignerApp.refresh_derived)
+                    self.app.refresh_derived()
                 self._sync_sliders(d)
                 self._show_selection()
             self._set_slider_values(d, None if structure else only_axes)
@@ -544,6 +547,7 @@ class ClientPanel:
                     self._sliders[key] = h
                 elif h.label != label:
                     h.label = label
+        self._key_of_axis = {lay.axis_slices[mid].start + k: (mid, k) for (mid, k) in self._sliders}
         self.joints_md.content = (f"{len(self._sliders)} joint axes, in degrees." if self._sliders else "No joint axes.")
         loops = [c for c in self.app.session_model().chords if not c.rigid]
         if loops:
@@ -569,6 +573,15 @@ class ClientPanel:
         lay = d.layout
         pending = self.app.events.pending
         cid = self.client.client_id
+        if keys is None and only_axes is not None:  # only the sliders of the axes that moved
+            index = {n: i for i, n in enumerate(lay.axis_names)} if len(only_axes) > 8 else None
+            keys = []
+            for a in only_axes:
+                i = index.get(a) if index is not None else (lay.axis_names.index(a) if a in lay.axis_names else None)
+                if i is None:
+                    continue
+                keys.append(self._key_of_axis.get(i))
+            keys = [k for k in keys if k is not None]
         for key in (self._sliders if keys is None else keys):
             h = self._sliders.get(key)
             mid, k = key
@@ -583,6 +596,13 @@ class ClientPanel:
             v = float(q[i])
             if abs(h.value - v) > 1e-6 and not pending(cid, key):
                 h.value = v
+
+    def show_derived(self, metrics_text: str, graph: str) -> None:
+        with self._lock:
+            if self.metrics_md.content != metrics_text:
+                self.metrics_md.content = metrics_text
+            if self.graph_html.content != graph:
+                self.graph_html.content = graph
 
     def show_physics(self, text: str, chart: str) -> None:
         with self._lock:

@@ -1,13 +1,25 @@
-"""The shared 3-D view: one frame per link at its live pose, its mesh, free
-port markers, the root and end-effector frames.
+"""The shared 3-D view.
 
-Structure edits are applied as a diff keyed by (module id, link index): a
-link's mesh is sent once when its module appears and afterwards only moved;
-pose changes send only the frames whose pose changed.
+The scene mirrors the kinematic tree: each link is a frame node under its
+parent link's frame (a molecule's root link under ``/design``), placed by
+its transform relative to that parent (``/design/m1:base/m1:end/m2:end/...``: module id, a colon, the
+link's name). A joint move therefore changes one frame's relative pose (the
+link just after the joint), not the world pose of every link downstream.
+
+Geometry is sent once per kind of link: all links that share a mesh and a
+colour are one batched mesh (``/design_meshes/<mesh>``) whose instances
+carry the links' world poses and colours (a colliding link's instance turns
+red); a click on an instance resolves to its module. Free-port markers
+(clickable, numbered), module names and the root / end-effector axes are
+children of the link frames, so they follow without being sent again.
+
+Structural edits are applied as a diff: frames keep their names while the
+tree keeps its shape; only new, removed or re-parented links are sent.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -24,6 +36,8 @@ COLLIDING_COLOR = (230, 30, 30)
 OBSTACLE_COLOR = (235, 140, 50)
 OBSTACLE_OPACITY = 0.4
 FLOOR_COLOR = (150, 150, 150)
+ROOT = "/design"
+MESHES = "/design_meshes"
 
 
 def shape_mesh(shape):
@@ -45,23 +59,33 @@ def shape_mesh(shape):
     return np.asarray(m.vertices, dtype=np.float32), np.asarray(m.faces, dtype=np.uint32)
 
 
-def node_name(module: str, link: str) -> str:
-    return f"/design/{module}/{link}"
+def link_key(module: str, link: str) -> str:
+    """A link frame's own name component: ``m3:end`` (module ids hold no ':')."""
+    return f"{module}:{link.replace('/', '_')}"
 
 
-def port_node_name(module: str, link: str, port: int) -> str:
-    return f"/design/{module}/{link}/port{port}"
+def group_name(mesh: str, color) -> str:
+    return f"{MESHES}/{re.sub(r'[^A-Za-z0-9_.-]', '_', mesh)}-{color[0]}-{color[1]}-{color[2]}"
 
 
 @dataclass
 class _LinkNodes:
+    name: str
     frame: viser.FrameHandle
-    mesh: object | None
     extras: dict[str, object] = field(default_factory=dict)  # name -> handle (ports, axes, labels)
     hidden: dict[str, object] = field(default_factory=dict)  # port markers of ports just taken, soon removed
-    pose: np.ndarray | None = None
-    color: tuple[int, int, int] = (180, 180, 190)  # the link's own colour
-    red: bool = False  # shown as colliding
+    rel: np.ndarray | None = None  # the relative pose last sent
+
+
+@dataclass
+class _Group:
+    """One batched mesh: every link drawn with this mesh and colour."""
+
+    handle: object
+    color: tuple[int, int, int]
+    links: list[LinkRef]
+    poses: np.ndarray | None = None  # (n, 4, 4) world poses last sent
+    colors: np.ndarray | None = None  # (n, 3) last sent
 
 
 class SceneView:
@@ -76,72 +100,125 @@ class SceneView:
         self.server = server
         self.defer = defer
         self.meshes = meshes or default_mesh_library()
-        self.on_warning = on_warning
         self.on_port_click = on_port_click
         self.on_module_click = on_module_click
-        self._links: dict[tuple[str, int], _LinkNodes] = {}
+        self.on_warning = on_warning
+        self._links: dict[LinkRef, _LinkNodes] = {}
+        self._groups: dict[str, _Group] = {}
         self._types: dict[str, str] = {}
+        self._colliding: set = set()
         self._env: dict[str, tuple[object, object, tuple]] = {}  # name -> (handle, shape, T_world)
-        server.scene.add_frame("/design", show_axes=False)
+        server.scene.add_frame(ROOT, show_axes=False)
+        server.scene.add_frame(MESHES, show_axes=False)
         server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, position=(0.0, 0.0, -0.026))
 
-    # ------------------------------------------------------------------
+    # --------------------------------------------------------- structure
     def sync(self, design: Design, poses: np.ndarray) -> None:
         """Bring the scene to ``design`` at ``poses`` (T_world_link per model link)."""
         model = model_of(design)
         scene = self.server.scene
-        want = {(l.module, l.index) for l in model.links}
-        # Modules whose type changed under the same id are redrawn.
-        for key in list(self._links):
-            mid = key[0]
-            if key not in want or design.module(mid).type != self._types.get(mid):
-                self._remove_link(key)
-        for m in design.modules:
-            self._types[m.id] = m.type
+        names: dict[LinkRef, str] = {}
+        for i, l in enumerate(model.links):  # topological order: a parent is named before its children
+            spec = design.type_of(l.module).links[l.index]
+            p = int(model.parent[i])
+            base = ROOT if p < 0 else names[model.links[p]]
+            names[l] = f"{base}/{link_key(l.module, spec.name)}"
+        # Links gone, re-parented, or whose module changed type: removed (deepest first,
+        # so a parent's removal never takes a child we still hold a handle to).
+        for l in sorted(self._links, key=lambda r: -self._links[r].name.count("/")):
+            if l not in self._links:
+                continue
+            gone = not design.has_module(l.module) or design.module(l.module).type != self._types.get(l.module)
+            if gone or names.get(l) != self._links[l].name:
+                self._remove_link(l)
+        self._types = {m.id: m.type for m in design.modules}
+        free = {m.id: set(design.free_ports(m.id)) for m in design.modules}
+        used_links: dict[str, set[str]] = {}
+        for c in design.connections:
+            for end in (c.a, c.b):
+                used_links.setdefault(end.module, set()).add(design.type_of(end.module).port(end.port).link)
         roots = {r for r, _ in design.roots}
         for i, l in enumerate(model.links):
-            key = (l.module, l.index)
-            t = design.type_of(l.module)
-            spec = t.links[l.index]
-            nodes = self._links.get(key)
+            spec = design.type_of(l.module).links[l.index]
+            nodes = self._links.get(l)
             if nodes is None:
-                name = node_name(l.module, spec.name)
-                frame = scene.add_frame(name, show_axes=False)
-                mesh = None
-                if spec.mesh:
-                    try:
-                        data = self.meshes.load(spec.mesh)
-                    except CatalogError as e:  # checked when the design was opened; the file changed since
-                        if self.on_warning is not None:
-                            self.on_warning(f"{l.module} ({t.name}): {e}; the link is drawn without it")
-                    else:
-                        mesh = scene.add_mesh_simple(f"{name}/mesh", data.vertices, data.faces, color=spec.color)
-                        self._bind_module_click(mesh, l.module)
-                nodes = _LinkNodes(frame, mesh, color=tuple(spec.color))
-                self._links[key] = nodes
+                frame = scene.add_frame(names[l], show_axes=False)
+                nodes = _LinkNodes(names[l], frame)
+                self._links[l] = nodes
                 if l.index == 0:
-                    nodes.extras["name"] = scene.add_label(f"{name}/name", l.module, position=(0.0, 0.0, 0.0),
+                    nodes.extras["name"] = scene.add_label(f"{names[l]}/name", l.module, position=(0.0, 0.0, 0.0),
                                                            font_screen_scale=0.8)
-            self._sync_extras(design, l, spec, nodes, is_root=(l.index == 0 and l.module in roots))
+            t = design.type_of(l.module)
+            is_leaf_end = len(t.links) >= 2 and l.index == len(t.links) - 1 and spec.name not in used_links.get(l.module, ())
+            self._sync_extras(design, l, spec, nodes, free[l.module], is_root=(l.index == 0 and l.module in roots),
+                              is_end=spec.end_effector or is_leaf_end)
+        self._sync_groups(design, model)
         self.sync_environment(design)
         self.set_poses(design, poses)
 
-    def _bind_module_click(self, handle, module: str) -> None:
-        if self.on_module_click is not None:
-            cb = self.on_module_click
+    def _sync_groups(self, design: Design, model) -> None:
+        """One batched mesh per (mesh file, colour); re-sent only when its set of links changes."""
+        want: dict[str, tuple[str, tuple[int, int, int], list[LinkRef]]] = {}
+        for l in model.links:
+            spec = design.type_of(l.module).links[l.index]
+            if not spec.mesh:
+                continue
+            color = tuple(int(c) for c in spec.color)
+            g = group_name(spec.mesh, color)
+            want.setdefault(g, (spec.mesh, color, []))[2].append(l)
+        for g in list(self._groups):
+            if g not in want:
+                self._groups.pop(g).handle.remove()
+        scene = self.server.scene
+        for g, (mesh, color, links) in want.items():
+            have = self._groups.get(g)
+            if have is not None and have.links == links:
+                continue
+            n = len(links)
+            wxyz = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+            pos = np.zeros((n, 3))
+            if have is not None:  # same geometry, other instances: send only the arrays
+                have.links = links
+                have.poses = None
+                have.colors = np.tile(np.array(color, dtype=np.uint8), (n, 1))
+                have.handle.batched_colors = have.colors
+                have.handle.batched_wxyzs = wxyz
+                have.handle.batched_positions = pos
+                continue
+            try:
+                data = self.meshes.load(mesh)
+            except CatalogError as e:  # checked when the design was opened; the file changed since
+                if self.on_warning is not None:
+                    self.on_warning(f"{mesh}: {e}; links of that mesh are drawn without it")
+                continue
+            colors = np.tile(np.array(color, dtype=np.uint8), (n, 1))
+            h = scene.add_batched_meshes_simple(g, data.vertices, data.faces, batched_wxyzs=wxyz,
+                                                batched_positions=pos, batched_colors=colors)
+            grp = _Group(h, color, links, colors=colors)
+            self._groups[g] = grp
+            self._bind_group_click(h, grp)
 
-            async def clicked(event, m=module) -> None:  # async: run in arrival order, only records
-                cb(event, m)
+    def _bind_group_click(self, handle, grp: _Group) -> None:
+        if self.on_module_click is None:
+            return
+        cb = self.on_module_click
 
-            handle.on_click(clicked)
+        async def clicked(event) -> None:  # async: run in arrival order, only records
+            k = getattr(event, "instance_index", None)
+            if k is not None and 0 <= k < len(grp.links):
+                cb(event, grp.links[k].module)
 
-    def _sync_extras(self, design: Design, l: LinkRef, spec, nodes: _LinkNodes, *, is_root: bool) -> None:
+        handle.on_click(clicked)
+
+    def _sync_extras(self, design: Design, l: LinkRef, spec, nodes: _LinkNodes, free_ports: set[int], *,
+                     is_root: bool, is_end: bool) -> None:
         scene = self.server.scene
         t = design.type_of(l.module)
-        base = node_name(l.module, spec.name)
-        free = {p for p in design.free_ports(l.module) if t.port(p).link == spec.name}
+        base = nodes.name
         want: dict[str, Callable[[], object]] = {}
-        for p in free:
+        for p in sorted(free_ports):
+            if t.port(p).link != spec.name:
+                continue
             T = t.port(p).matrix
             nm = f"port{p}"
 
@@ -161,7 +238,7 @@ class SceneView:
             want[nm] = make
         if is_root:
             want["root_axes"] = lambda: scene.add_frame(f"{base}/root_axes", axes_length=0.05, axes_radius=0.002)
-        if spec.end_effector or self._is_leaf_end(design, l):
+        if is_end:
             want["ee_axes"] = lambda: scene.add_frame(f"{base}/ee_axes", axes_length=0.035, axes_radius=0.0015,
                                                       origin_color=(220, 40, 40))
         for nm in list(nodes.extras):
@@ -187,31 +264,20 @@ class SceneView:
                 else:
                     nodes.extras[nm] = make()
 
-    def _reap(self, nodes: "_LinkNodes", nm: str) -> None:
+    def _reap(self, nodes: _LinkNodes, nm: str) -> None:
         h = nodes.hidden.pop(nm, None)
-        if h is not None:
+        if h is not None and any(v is nodes for v in self._links.values()):  # else it went with its link
             h.remove()
 
-    @staticmethod
-    def _is_leaf_end(design: Design, l: LinkRef) -> bool:
-        """An end-effector frame: the free end link of a module at a leaf of the design."""
-        t = design.type_of(l.module)
-        if len(t.links) < 2 or l.index != len(t.links) - 1:
-            return False
-        link = t.links[l.index].name
-        used = [c for c in design.connections if c.touches(l.module)]
-        on_this = [c for c in used if t.port(c.end(l.module).port).link == link]
-        return not on_this
-
-    def _remove_link(self, key) -> None:
+    def _remove_link(self, key: LinkRef) -> None:
         nodes = self._links.pop(key)
-        for h in [*nodes.extras.values(), *nodes.hidden.values()]:
-            h.remove()
         nodes.hidden.clear()
-        if nodes.mesh is not None:
-            nodes.mesh.remove()
-        nodes.frame.remove()
+        nodes.extras.clear()
+        nodes.frame.remove()  # its children (markers, labels, axes, child links' frames) go with it
+        for k in [k for k, v in self._links.items() if v.name.startswith(nodes.name + "/")]:
+            self._links.pop(k)  # already removed with their parent frame
 
+    # ------------------------------------------------------ environment
     def sync_environment(self, design: Design) -> None:
         """Draw the floor (a thin translucent slab at its height) and the
         obstacles (translucent); only what changed is sent."""
@@ -250,33 +316,62 @@ class SceneView:
                 h.position = M[:3, 3]
                 self._env[key] = (h, shape, T)
 
+    def mesh_instances(self) -> dict[LinkRef, tuple[str, int]]:
+        """Where each link's mesh is drawn: (batched mesh node, instance index)."""
+        return {l: (g, k) for g, grp in self._groups.items() for k, l in enumerate(grp.links)}
+
+    # ------------------------------------------------------------- poses
     def show_collisions(self, colliding: set) -> None:
-        """Colliding links (LinkRefs) red, the others in their own colour;
-        only links whose state changed are sent."""
-        for (mid, idx), nodes in self._links.items():
-            red = LinkRef(mid, idx) in colliding
-            if red != nodes.red and nodes.mesh is not None:
-                nodes.mesh.color = COLLIDING_COLOR if red else nodes.color
-                nodes.red = red
+        """Colliding links (LinkRefs) red in their batched mesh, the others in
+        their own colour; a group is sent only when one of its links changed."""
+        self._colliding = set(colliding)
+        for grp in self._groups.values():
+            colors = np.array([COLLIDING_COLOR if l in self._colliding else grp.color for l in grp.links], dtype=np.uint8)
+            if grp.colors is None or not np.array_equal(grp.colors, colors):
+                grp.colors = colors
+                grp.handle.batched_colors = colors
 
     def set_poses(self, design: Design, poses: np.ndarray) -> int:
-        """Move link frames to ``poses``; only frames whose pose changed are sent.
+        """Move what moved: each link frame whose pose relative to its parent
+        changed, and the batched meshes whose links' world poses changed.
         Returns how many frames moved."""
         model = model_of(design)
-        keys = [(l.module, l.index) for l in model.links]
-        nodes = [self._links.get(k) for k in keys]
-        last = np.stack([n.pose if n is not None and n.pose is not None else np.full((4, 4), np.nan)
-                         for n in nodes]) if nodes else np.zeros((0, 4, 4))
-        changed = ~np.all(np.abs(last - poses) <= 1e-9, axis=(1, 2))
-        idx = np.flatnonzero(changed)
-        if idx.size == 0:
+        poses = np.asarray(poses, dtype=float)
+        assert poses.shape == (model.n_links, 4, 4), f"expected ({model.n_links}, 4, 4) poses, got {poses.shape}"
+        parent = model.parent
+        rel = poses.copy()
+        has = parent >= 0
+        if has.any():
+            P = poses[parent[has]]
+            R = np.transpose(P[:, :3, :3], (0, 2, 1))
+            inv = np.zeros_like(P)
+            inv[:, :3, :3] = R
+            inv[:, :3, 3] = -np.einsum("nij,nj->ni", R, P[:, :3, 3])
+            inv[:, 3, 3] = 1.0
+            rel[has] = inv @ poses[has]
+        nodes = [self._links.get(l) for l in model.links]
+        if not nodes:
             return 0
-        wxyz = vtf.SO3.from_matrix(poses[idx, :3, :3]).wxyz  # one batched conversion
-        for k, i in enumerate(idx):
-            n = nodes[i]
-            if n is None:
+        last = np.stack([n.rel if n is not None and n.rel is not None else np.full((4, 4), np.nan) for n in nodes])
+        changed = np.flatnonzero(~np.all(np.abs(last - rel) <= 1e-9, axis=(1, 2)))
+        if changed.size:
+            wxyz = vtf.SO3.from_matrix(rel[changed, :3, :3]).wxyz  # one batched conversion
+            for k, i in enumerate(changed):
+                n = nodes[i]
+                if n is None:
+                    continue
+                n.rel = rel[i].copy()
+                n.frame.wxyz = wxyz[k]
+                n.frame.position = rel[i, :3, 3]
+        index = model.index
+        for grp in self._groups.values():
+            world = poses[[index[l] for l in grp.links]]
+            if grp.poses is not None and grp.poses.shape == world.shape and np.all(np.abs(grp.poses - world) <= 1e-9):
                 continue
-            n.pose = poses[i].copy()
-            n.frame.wxyz = wxyz[k]
-            n.frame.position = poses[i, :3, 3]
-        return int(idx.size)
+            grp.poses = world.copy()
+            grp.handle.batched_wxyzs = vtf.SO3.from_matrix(world[:, :3, :3]).wxyz
+            grp.handle.batched_positions = world[:, :3, 3]
+        return int(changed.size)
+
+
+__all__ = ["COLLIDING_COLOR", "SceneView", "group_name", "link_key", "shape_mesh"]

@@ -273,6 +273,7 @@ class CollisionModel:
         self.docked = frozenset(docked)
         self._lock = threading.Lock()
         self._last = np.full((model.n_links, 4, 4), np.nan)
+        self._cache: dict[tuple[int, int], float] | None = None  # pair -> deepest contact at self._last
         self._manager = fcl.DynamicAABBTreeCollisionManager()
         if objects:
             self._manager.registerObjects(objects)
@@ -294,6 +295,7 @@ class CollisionModel:
             self._objects[k].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
         self._manager.update()
         self._last = poses.copy()
+        self._cache = None  # it described the old poses (contacts() rebuilds it)
 
     def _pair(self, c) -> tuple[int, int] | None:
         """The (body, body) pair of a contact, None for pairs not checked
@@ -320,28 +322,95 @@ class CollisionModel:
     # ---------------------------------------------------------- queries
     def contacts(self, poses: np.ndarray) -> list[Contact]:
         """Link pairs that interpenetrate deeper than ``tol.contact`` at
-        ``poses`` (T_world_link per model link), deepest first."""
-        if not self._objects:
+        ``poses`` (T_world_link per model link), deepest first.
+
+        Consecutive queries are incremental: when the links that moved since
+        the last query all moved by one rigid motion (a slider: the subtree
+        past one joint), only the pairs across the moved and unmoved sets can
+        have changed. Those are found by colliding the smaller set (in a small
+        broadphase tree of its own) against the design's tree, and the other
+        pairs keep their last result. Anything else is a full query."""
+        if not self._objects and self._floor is None:
             return []
+        poses = np.asarray(poses, dtype=float)
+        assert poses.shape == (self.n_links, 4, 4), f"expected ({self.n_links}, 4, 4) link poses, got {poses.shape}"
+        with self._lock:
+            moved = self._rigidly_moved(poses)
+            if moved is None:
+                self._cache = self._full_query(poses)
+            elif moved.any():
+                self._incremental_query(poses, moved)
+            found = [Contact(self.bodies[i], self.bodies[j], d) for (i, j), d in self._cache.items()
+                     if d > tol.contact]
+        return sorted(found, key=lambda c: (-c.depth_m, str(c.a), str(c.b)))
+
+    def _rigidly_moved(self, poses: np.ndarray) -> np.ndarray | None:
+        """(n_links,) bool of the links that moved, if they all moved by the
+        same rigid motion and the cache holds the last query; else None."""
+        if self._cache is None:
+            return None
+        moved = ~np.all(np.abs(poses - self._last) <= 1e-12, axis=(1, 2))
+        if not moved.any():
+            return moved
+        idx = np.flatnonzero(moved)
+        last = self._last[idx]
+        inv = np.zeros_like(last)
+        inv[:, :3, :3] = np.transpose(last[:, :3, :3], (0, 2, 1))
+        inv[:, :3, 3] = -np.einsum("nij,nj->ni", inv[:, :3, :3], last[:, :3, 3])
+        inv[:, 3, 3] = 1.0
+        delta = poses[idx] @ inv  # the motion of each moved link, in the world
+        return moved if np.all(np.abs(delta - delta[0]) <= 1e-9) else None
+
+    def _collect(self, deepest: dict, request, keep=None):
         fcl = self._fcl
-        deepest: dict[tuple[int, int], float] = {}
-        request = fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
 
         def callback(o1, o2, _data):
             result = fcl.CollisionResult()
             if fcl.collide(o1, o2, request, result):
                 for c in result.contacts:
                     p = self._pair(c)
-                    if p is not None and c.penetration_depth > deepest.get(p, -1.0):
+                    if p is not None and (keep is None or keep(p)) and c.penetration_depth > deepest.get(p, -1.0):
                         deepest[p] = float(c.penetration_depth)
             return False
 
-        with self._lock:
-            self._set_poses(poses)
+        return callback
+
+    def _full_query(self, poses: np.ndarray) -> dict[tuple[int, int], float]:
+        deepest: dict[tuple[int, int], float] = {}
+        request = self._fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
+        callback = self._collect(deepest, request)
+        self._set_poses(poses)
+        if self._objects:
             self._manager.collide(None, callback)
-            self._floor_checks(lambda o, f: callback(o, f, None))
-        found = [Contact(self.bodies[i], self.bodies[j], d) for (i, j), d in deepest.items() if d > tol.contact]
-        return sorted(found, key=lambda c: (-c.depth_m, str(c.a), str(c.b)))
+        self._floor_checks(lambda o, f: callback(o, f, None))
+        return deepest
+
+    def _incremental_query(self, poses: np.ndarray, moved_links: np.ndarray) -> None:
+        fcl = self._fcl
+        cache = self._cache
+        self._set_poses(poses)
+        n_link_obj = self._n_link_objects
+        moved_obj = np.zeros(len(self._objects), dtype=bool)
+        moved_obj[:n_link_obj] = moved_links[self._obj_link]
+        moved_body = np.zeros(len(self.bodies), dtype=bool)
+        moved_body[: self.n_links] = moved_links
+
+        def across(p) -> bool:
+            return bool(moved_body[p[0]] != moved_body[p[1]])
+
+        # Forget the pairs across the cut; the others have not changed.
+        self._cache = {p: d for p, d in cache.items() if not across(p)}
+        request = fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
+        callback = self._collect(self._cache, request, keep=across)
+        side = np.flatnonzero(moved_obj) if moved_obj.sum() <= (~moved_obj).sum() else np.flatnonzero(~moved_obj)
+        if side.size:
+            small = fcl.DynamicAABBTreeCollisionManager()
+            small.registerObjects([self._objects[k] for k in side])
+            small.setup()
+            self._manager.collide(small, None, callback)
+        if self._floor is not None:  # the floor does not move: only the moved links' shapes can meet it anew
+            for k in np.flatnonzero(moved_obj[:n_link_obj]):
+                callback(self._objects[k], self._floor, None)
 
     def any_contact(self, poses: np.ndarray) -> bool:
         """Whether any pair interpenetrates deeper than ``tol.contact`` (stops

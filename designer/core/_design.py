@@ -240,15 +240,19 @@ class Design:
         return len(self.layout.axis_names)
 
     def q_vector(self) -> np.ndarray:
-        """The design's joint values as one flat vector in axis order."""
-        q = np.zeros(self.n_axes)
-        qm = self.q_by_module
-        for m in self.modules:
-            s = self.layout.axis_slices[m.id]
-            vals = qm.get(m.id)
-            if vals is not None:
-                q[s] = vals
-        return q
+        """The design's joint values as one flat vector in axis order (a fresh copy)."""
+        q = self.__dict__.get("_q_vector")
+        if q is None:
+            q = np.zeros(self.n_axes)
+            qm = self.q_by_module
+            for m in self.modules:
+                s = self.layout.axis_slices[m.id]
+                vals = qm.get(m.id)
+                if vals is not None:
+                    q[s] = vals
+            q.flags.writeable = False
+            self.__dict__["_q_vector"] = q  # the design is immutable: computed once
+        return q.copy()
 
     def axis_limits(self) -> np.ndarray:
         lim = np.zeros((self.n_axes, 2))

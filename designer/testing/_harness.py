@@ -33,6 +33,17 @@ from ..core import Design
 from ._client import ViserTestClient
 
 
+_LINK_COMPONENT = re.compile(r"([A-Za-z0-9_.-]+):([^/]+)")
+_PORT_NODE = re.compile(r"/([A-Za-z0-9_.-]+):([^/]+)/port(\d+)$")
+
+
+def _wxyz_matrix(q) -> np.ndarray:
+    w, x, y, z = (float(v) for v in q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
 class PageRefused(AssertionError):
     """The page refused an action (its message is the reason the page shows)."""
 
@@ -116,7 +127,10 @@ class DesignerPage:
         return parse_aim_markdown(md)
 
     def metrics(self) -> dict[str, Any]:
-        """The metrics panel, numbers as ints where they are numbers."""
+        """The metrics panel, numbers as ints where they are numbers. (The
+        designer computes the metrics off the edit path; this waits until the
+        page has what the designer sent.)"""
+        self.harness.settle(self)
         md = self._md_starting("| metric | value |")
         if md is None:
             raise LookupError("no metrics panel on the page")
@@ -126,7 +140,8 @@ class DesignerPage:
         return out
 
     def graph_svg(self) -> str:
-        """The kinematic graph picture (SVG) the page shows."""
+        """The kinematic graph picture (SVG) the page shows (once it has arrived)."""
+        self.harness.settle(self)
 
         def find():
             for el in self.client.gui_elements():
@@ -152,21 +167,86 @@ class DesignerPage:
     def errors(self) -> list[str]:
         return [n.body for n in self.client.notifications if n.title == "Refused"]
 
+    # The scene mirrors the kinematic tree: a link's frame is under its parent
+    # link's, named by its last component ``<module>:<link>``
+    # (``/design/m1:base/m1:end/m2:end``); link meshes are batched per mesh
+    # and colour under ``/design_meshes``, one instance per link.
+    def link_frames(self) -> dict[tuple[str, str], str]:
+        """(module, link name) -> scene name of its frame."""
+        out = {}
+        for n in self.client.scene_names("/design"):
+            m = _LINK_COMPONENT.fullmatch(n.rsplit("/", 1)[-1])
+            if m and not n.startswith("/design_meshes"):
+                out[(m.group(1), m.group(2))] = n
+        return out
+
     def link_nodes(self) -> list[str]:
-        """Scene names of link frames (``/design/<module>/<link>``)."""
-        return [n for n in self.client.scene_names("/design") if n.count("/") == 3]
+        """Scene names of the link frames."""
+        return sorted(self.link_frames().values())
+
+    def link_node(self, module: str, link: str) -> str:
+        name = self.link_frames().get((module, link))
+        if name is None:
+            raise LookupError(f"no link {module}:{link} on the page (links: "
+                              f"{_some(f'{m}:{l}' for m, l in sorted(self.link_frames()))})")
+        return name
 
     def link_pose(self, module: str, link: str) -> np.ndarray:
-        return self.client.world_transform(f"/design/{module}/{link}")
+        """T_world_link of a link as the page shows it."""
+        return self.client.world_transform(self.link_node(module, link))
+
+    def mesh_instances(self) -> dict[tuple[str, str], tuple[str, int, tuple[int, int, int]]]:
+        """(module, link) -> (batched mesh node, instance index, colour) of every
+        link mesh the page draws. Which instance is which link is the
+        designer's bookkeeping (the page has no names for instances: links may
+        even share a pose); the node, and the instance's pose and colour, are
+        read from what the page received."""
+        out = {}
+        design = self.harness.session.design
+        for ref, (g, k) in self.harness.app.scene.mesh_instances().items():
+            if not self.client.has_scene_node(g) or not design.has_module(ref.module):
+                continue
+            props = self.client.scene_node(g).props
+            colors = np.asarray(props.get("batched_colors"), dtype=int).reshape(-1, 3)
+            if k >= len(colors):
+                continue
+            link = design.type_of(ref.module).links[ref.index].name
+            out[(ref.module, link)] = (g, k, tuple(int(c) for c in colors[k]))
+        return out
+
+    def mesh_pose(self, module: str, link: str) -> np.ndarray:
+        """The world pose of a link's mesh instance as the page draws it."""
+        g, k, _c = self.mesh_instances()[(module, link)]
+        props = self.client.scene_node(g).props
+        pos = np.asarray(props["batched_positions"], dtype=float).reshape(-1, 3)[k]
+        wxyz = np.asarray(props["batched_wxyzs"], dtype=float).reshape(-1, 4)[k]
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = _wxyz_matrix(wxyz), pos
+        return self.client.world_transform(g) @ T
+
+    def link_color(self, module: str, link: str) -> tuple[int, int, int]:
+        """The colour the page draws a link's mesh in (red while it collides)."""
+        inst = self.mesh_instances().get((module, link))
+        if inst is None:
+            raise LookupError(f"no mesh drawn for {module}:{link}")
+        return inst[2]
 
     def free_port_markers(self) -> list[tuple[str, int]]:
         """(module, port) of every free-port marker the page shows."""
         out = []
         for n in self.client.scene_names("/design"):
-            m = re.fullmatch(r"/design/([^/]+)/([^/]+)/port(\d+)", n)
+            m = _PORT_NODE.search(n)
             if m and self.client.scene_node(n).owner == "" and self.client.is_visible(n):
                 out.append((m.group(1), int(m.group(3))))
         return sorted(out)
+
+    def port_marker(self, module: str, port: int) -> str | None:
+        """Scene name of a free port's (visible) marker, or None."""
+        for n in self.client.scene_names("/design"):
+            m = _PORT_NODE.search(n)
+            if m and m.group(1) == module and int(m.group(3)) == port and self.client.is_visible(n):
+                return n
+        return None
 
     def slider_degrees(self, axis: str) -> float:
         return float(self.client.gui_by_label(axis, type="slider").value)
@@ -242,19 +322,20 @@ class DesignerPage:
         self._do(lambda: self.client.set_gui_value(label, str(value)), f"choosing {label!r} = {value!r}")
 
     def click_port(self, module: str, port: int) -> None:
-        name = next((n for n in self.client.scene_names(f"/design/{module}") if n.endswith(f"/port{port}")
-                     and self.client.is_visible(n)), None)
+        name = self.port_marker(module, port)
         if name is None:
             raise LookupError(f"no free port marker {module}:{port} on the page "
                               f"(free ports: {_some(f'{m}:{p}' for m, p in self.free_port_markers())})")
         self._do(lambda: self.client.click_scene_node(name), f"clicking port {module}:{port}")
 
     def click_module(self, module: str) -> None:
-        name = next((n for n in self.client.scene_names(f"/design/{module}") if n.endswith("/mesh")), None)
-        if name is None:
-            mods = sorted({n.split("/")[2] for n in self.link_nodes()})
+        """Click one of the module's link meshes (an instance of a batched mesh)."""
+        inst = next((v for (m, _l), v in sorted(self.mesh_instances().items()) if m == module), None)
+        if inst is None:
+            mods = sorted({m for m, _l in self.link_frames()})
             raise LookupError(f"no module {module!r} with a mesh on the page (modules: {_some(mods)})")
-        self._do(lambda: self.client.click_scene_node(name), f"clicking module {module}")
+        group, k, _color = inst
+        self._do(lambda: self.client.click_scene_node(group, instance_index=k), f"clicking module {module}")
 
     def attach(self, type_name: str, port: int, twist: int = 0, *, expect_refusal: bool = False) -> str | None:
         """Attach a new module of ``type_name`` by ``port`` at the selected free port."""
