@@ -40,7 +40,15 @@ def mesh_dir(tmp_path_factory) -> Path:
 
 
 def load_mjcf(design: Design, mesh_dir: Path, **kw):
-    ex = export_mjcf(design, mesh_filename=lambda name: str(mesh_dir / name), **kw)
+    from designer.core._meshes import default_mesh_library
+
+    library = default_mesh_library()  # the designer's meshes and the built-in module sets' (IMPROV)
+
+    def filename(name: str) -> str:
+        local = mesh_dir / name
+        return str(local if local.is_file() else library.path(name))
+
+    ex = export_mjcf(design, mesh_filename=filename, **kw)
     m = mujoco.MjModel.from_xml_string(ex.xml)
     return ex, m, mujoco.MjData(m)
 

@@ -245,3 +245,17 @@ def test_the_command_line_resolves_meshes_in_trusted_folders_only(tmp_path):
     (tmp_path / "e.json").write_text(design_with_mesh("probe.stl").decode())
     assert main(["validate", str(tmp_path / "e.json")]) == 2
     assert main(["export-urdf", str(tmp_path / "e.json"), "-o", str(out)]) == 2
+
+
+def test_a_mesh_collision_shape_outside_the_trusted_folders_is_refused_too(tmp_path):
+    t = builtin_catalog()["tool"].model_dump(mode="json")
+    t["name"] = "probe"
+    t["links"][0]["collision"] = [{"type": "mesh", "file": "nowhere.stl"}]
+    doc = json.loads(Session(fig4_chain(1)).design_json())
+    doc["modules"].append({"id": "p1", "type": "probe"})
+    doc["connections"].append({"a": {"module": "m2", "port": 1}, "b": {"module": "p1", "port": 1}, "twist": 0})
+    doc["catalog"] = [t]
+    s = Session(fig4_chain(1))
+    with pytest.raises(DesignerError, match="trusted mesh folders"):
+        s.load_bytes(json.dumps(doc).encode(), "c.json")
+    assert not s.can_undo()

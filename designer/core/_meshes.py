@@ -110,13 +110,17 @@ class MeshLibrary:
         return data
 
     def check_types(self, types: Sequence) -> None:
-        """Load every mesh the module types name; the first that fails raises
-        CatalogError naming the type and link."""
+        """Load every mesh the module types name (links' meshes and mesh
+        collision shapes); the first that fails raises CatalogError naming
+        the type and link."""
         for t in types:
             for link in t.links:
-                if link.mesh:
+                names = [link.mesh] if link.mesh else []
+                if isinstance(link.collision, tuple):
+                    names += [s.file for s in link.collision if getattr(s, "type", None) == "mesh"]
+                for name in names:
                     try:
-                        self.load(link.mesh)
+                        self.load(name)
                     except CatalogError as e:
                         raise CatalogError(f"module type {t.name!r}, link {link.name!r}: {e}") from None
 

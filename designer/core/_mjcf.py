@@ -248,7 +248,14 @@ def export_mjcf(
             lines.append(f'{inner}<geom name="{label}_collision" type="mesh" mesh="{_asset_name(spec.mesh, assets)}" '
                          f'group="3" rgba="{rgba} 0.3"/>')
         elif col is not None and col != "mesh":
+            from ._shapes import MeshShape
+
             for n, shape in enumerate(col):
+                if isinstance(shape, MeshShape):  # MuJoCo takes a mesh geom's convex hull, as our checks do
+                    lines.append(f'{inner}<geom name="{label}_collision{n + 1}" type="mesh" '
+                                 f'mesh="{_asset_name(shape.file, assets)}"{_pose_attrs(shape.matrix)} group="3" '
+                                 f'rgba="{rgba} 0.3"/>')
+                    continue
                 kind, size = _shape_geom(shape)
                 lines.append(f'{inner}<geom name="{label}_collision{n + 1}" type="{kind}" size="{_vec(size)}"'
                              f'{_pose_attrs(shape.matrix)} group="3" rgba="{rgba} 0.3"/>')
