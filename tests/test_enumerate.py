@@ -258,3 +258,30 @@ def test_cli_enumerate(tmp_path):
     assert code == 2 and "unknown module type 'nope'" in err
     code, _, err = run("enumerate", "--types", "robmat", "--max-modules", "0")
     assert code == 2
+
+
+def port_labelled_counts(n_max, type_ports: dict[str, int], twists: int) -> dict[int, int]:
+    """Rooted trees of genderless types without symmetry, counted directly: every free port holds nothing or
+    a child (its port x twist x its own subtree), and distinct ports make every filling a distinct robot."""
+    slot = [0] * (n_max + 1)
+
+    def fill(m, n):
+        f = [1] + [0] * n
+        for _ in range(m):
+            g = [0] * (n + 1)
+            for a in range(n + 1):
+                for b in range(n + 1 - a):
+                    g[a + b] += f[a] * (1 if b == 0 else slot[b])
+            f = g
+        return f[n]
+
+    for n in range(1, n_max + 1):
+        slot[n] = sum(twists * p * fill(p - 1, n - 1) for p in type_ports.values())
+    return {n: sum(fill(p, n - 1) for p in type_ports.values()) for n in range(1, n_max + 1)}
+
+
+def test_counts_for_four_modules_match_a_direct_count():
+    assert port_labelled_counts(3, {"robmat": 6}, 4) == {1: 1, 2: 144, 3: 25920}
+    assert port_labelled_counts(3, {"robmat": 6, "tool": 1}, 4) == {1: 2, 2: 196, 3: 35280}
+    got = count_robots(builtin_catalog(), ["robmat"], 4, twists=0)
+    assert got == port_labelled_counts(4, {"robmat": 6}, 1) == {1: 1, 2: 36, 3: 1620, 4: 82080}

@@ -282,7 +282,9 @@ def _extend(run: _Run, parent: _Tree) -> Iterator[EnumeratedRobot]:
                 for q in cat[u].port_numbers:
                     if not _mates(run, tm, p, u, q):
                         continue
-                    for k in range(4):
+                    # Between two types without symmetry no relabelling changes the twist: only allowed ones.
+                    ks = run.allowed_twists(tm, u) if run.is_trivial(tm) and run.is_trivial(u) else range(4)
+                    for k in sorted(ks):
                         types = parent.types + (u,)
                         conns = parent.conns + [(m, p, n, q, k)]
                         if not _admissible(run, types, conns):
