@@ -232,3 +232,35 @@ def test_a_refused_attach_on_the_page_says_which_twists_would_fit():
         assert h.session.design == before
         page.attach("robmat", 2, twist=1)
         assert page.metrics()["modules"] == len(before.modules) + 1
+
+
+def test_the_attach_check_of_the_new_module_alone_agrees_with_full_queries():
+    """An attach is checked with the new module's shapes against the old
+    design only; at random poses and attaches it finds exactly the pairs two
+    full queries (before, after) differ by."""
+    from designer.core._collision import new_contacts, new_module_contacts
+    from designer.core._errors import EditError
+    from designer.examples import fig5_platforms
+
+    rng = np.random.default_rng(11)
+    checked = found = 0
+    for base in (fig4_chain(2), fig5_platforms(), fig4_chain(3).set_floor("auto")):
+        lim = base.axis_limits()
+        for _ in range(20):
+            d = base.with_q_vector(rng.uniform(lim[:, 0], lim[:, 1]))
+            m = base.modules[int(rng.integers(len(base.modules)))].id
+            free = d.free_ports(m)
+            typ = ("robmat", "tool", "platform")[int(rng.integers(3))]
+            if not free:
+                continue
+            try:
+                after = d.attach(typ, int(rng.choice(base.catalog[typ].port_numbers)), (m, int(rng.choice(free))),
+                                 twist=int(rng.integers(4)))
+            except EditError:
+                continue
+            fast = {(c.a, c.b) for c in new_module_contacts(d, after, after.modules[-1].id)}
+            full = {(c.a, c.b) for c in new_contacts(collisions(d), collisions(after))}
+            assert fast == full
+            checked += 1
+            found += bool(full)
+    assert checked >= 40 and found >= 5

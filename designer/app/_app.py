@@ -255,7 +255,9 @@ class DesignerApp:
         reported and the others still show the new design."""
         structure = change.kind == "structure"
         problems: list[str] = []
-        contacts = self._contacts(change.design, problems)
+        # After a structural edit the collision model is rebuilt: that and its
+        # first (full) query run off the edit path; a pose change is cheap.
+        contacts = [] if structure else self._contacts(change.design, problems)
         with self.server.atomic():
             try:
                 if structure:
@@ -264,16 +266,18 @@ class DesignerApp:
                     self.scene.sync_environment(change.design)
                 else:
                     self.scene.set_poses(change.design, self.session.poses())
-                self.scene.show_collisions({r for c in contacts for r in (c.a, c.b)})
+                if not structure:
+                    self.scene.show_collisions({r for c in contacts for r in (c.a, c.b)})
             except Exception as e:  # noqa: BLE001 - a view's bug must not stale the others
                 problems.append(f"the 3-D view failed to show the change ({type(e).__name__}: {e})")
             moved = change.moved_axes()
             only = None if moved is None else set(moved)
-            text = collisions_markdown(change.design, contacts, self._unchecked(change.design))
+            text = None if structure else collisions_markdown(change.design, contacts, self._unchecked(change.design))
             for panel in list(self._panels.values()):
                 try:
                     panel.refresh(structure=structure, only_axes=only)
-                    panel.show_collisions(text)
+                    if text is not None:
+                        panel.show_collisions(text)
                     if change.kind != "pose":
                         panel.show_environment()
                 except Exception as e:  # noqa: BLE001
@@ -285,6 +289,37 @@ class DesignerApp:
         self.events.schedule_once(("physics",), PHYSICS_EVERY_S, self._refresh_physics)
         if structure:
             self.refresh_derived()
+            self.refresh_collisions()
+
+    def refresh_collisions(self) -> None:
+        """The design's collisions, computed off the edit path (a new collision
+        model and its first query), then shown: red links and the list."""
+        design = self.session.design
+        poses = self.session.poses()
+        meshes = self.meshes
+
+        def compute():
+            cm = collision_model_of(design, meshes)
+            return cm.contacts(poses), cm.unchecked_types
+
+        def then(result):
+            if isinstance(result, Exception):
+                self.session._warn(f"the collision check failed ({type(result).__name__}: {result})")
+                return
+            if self.session.design is not design:
+                return  # another change came meanwhile and was (or will be) checked itself
+            contacts, unchecked = result
+            with self.session.lock:
+                self.scene.show_collisions({r for c in contacts for r in (c.a, c.b)})
+                text = collisions_markdown(design, contacts, unchecked)
+                for panel in list(self._panels.values()):
+                    try:
+                        panel.show_collisions(text)
+                    except Exception:  # noqa: BLE001 - a gone browser
+                        pass
+            self._flush()
+
+        self.events.run_off_worker(compute, then)
 
     # The views that take a while (metrics, the graph picture) are computed
     # off the edit path, without the session lock, and shown when ready.
@@ -371,9 +406,11 @@ class DesignerApp:
             except Exception:  # noqa: BLE001 - a gone browser
                 pass
 
-    def wait_idle(self, timeout: float = 10.0) -> bool:
-        """Block until every browser event received so far has been applied."""
-        return self.events.wait_idle(timeout)
+    def wait_idle(self, timeout: float = 10.0, *, timers: bool = True) -> bool:
+        """Block until every browser event received so far has been applied,
+        with the views computed off the edit path (and, with ``timers``, the
+        throttled ones and the end-of-drag echoes)."""
+        return self.events.wait_idle(timeout, timers=timers)
 
     def mark_streams(self) -> tuple[int, dict[int, int]]:
         """Send a marker down the shared stream and each page's own stream, after

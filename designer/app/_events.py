@@ -98,9 +98,9 @@ class EventWorker:
         with self._cond:
             return self._pending.get((client_id, key), 0) > 0
 
-    def _idle(self) -> bool:
+    def _idle(self, timers: bool = True) -> bool:
         return (not self._queue and not self._busy and not self._jobs
-                and all(k in self._background for k in self._timers))
+                and (not timers or all(k in self._background for k in self._timers)))
 
     def run_off_worker(self, compute: Callable[[], Any], then: Callable[[Any], Any]) -> None:
         """Run ``compute()`` on a separate thread, without any lock, then
@@ -132,11 +132,12 @@ class EventWorker:
         with self._cond:
             return self._idle()
 
-    def wait_idle(self, timeout: float = 10.0) -> bool:
-        """Block until every event queued so far, and every scheduled task
-        (but background ones), has been handled."""
+    def wait_idle(self, timeout: float = 10.0, *, timers: bool = True) -> bool:
+        """Block until every event queued so far, every computation off the
+        worker, and (with ``timers``) every scheduled task but background
+        ones, has been handled."""
         with self._cond:
-            return self._cond.wait_for(lambda: self._idle() or self._stopped, timeout)
+            return self._cond.wait_for(lambda: self._idle(timers) or self._stopped, timeout)
 
     def _due(self) -> list[Callable[[], Any]]:
         now = time.monotonic()

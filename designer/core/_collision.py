@@ -306,6 +306,13 @@ class CollisionModel:
             return None
         return p
 
+    def _body_ref(self, geom):
+        """The LinkRef or ObstacleRef a geometry of this model belongs to (None if not ours)."""
+        k = self._owner.get(id(geom))
+        if k is None:
+            return None
+        return self.bodies[self._floor_body if k < 0 else int(self._obj_body[k])]
+
     def _body_of(self, geom) -> int:
         k = self._owner[id(geom)]
         return self._floor_body if k < 0 else int(self._obj_body[k])
@@ -544,6 +551,96 @@ def collisions(design: Design, q: np.ndarray | None = None, meshes: "MeshLibrary
     model = model_of(design)
     q = design.q_vector() if q is None else np.asarray(q, dtype=float)
     return collision_model_of(design, meshes).contacts(model.fk(q))
+
+
+def new_module_contacts(before: Design, after: Design, module_id: str, meshes: "MeshLibrary | None" = None) -> list[Contact]:
+    """The contacts of ``after`` that involve module ``module_id``, when
+    ``after`` is ``before`` with that module attached and nothing else moved
+    (an attach): the new module's shapes in a small tree of their own,
+    against ``before``'s collision model at ``before``'s pose, plus the new
+    module's own link pairs. Nothing of ``after`` is compiled for it."""
+    fcl = _fcl()
+    meshes = meshes or _default_meshes()
+    cm = collision_model_of(before, meshes)
+    m_after = model_of(after)
+    P_after = m_after.fk(after.q_vector())
+    new_refs = [LinkRef(module_id, k) for k in range(len(after.type_of(module_id).links))]
+    objs, owner, lowest = [], {}, []
+    for ref in new_refs:
+        shapes = link_shapes(after, ref, fcl, meshes)
+        if shapes is None:
+            continue
+        T_link = P_after[m_after.index[ref]]
+        for geom, T, low in shapes:
+            W = T_link @ T
+            owner[id(geom)] = ref
+            objs.append(fcl.CollisionObject(geom, fcl.Transform(W[:3, :3], W[:3, 3])))
+            lowest.append((ref, low, W))
+    if not objs:
+        return []
+    t = after.type_of(module_id)
+    excluded = {frozenset((LinkRef(module_id, t.link_index(j.parent)), LinkRef(module_id, t.link_index(j.child))))
+                for j in t.joints}
+    excluded |= {frozenset(p) for p in _type_exclusions(after, module_id)}
+    links_after = m_after.links
+    excluded |= {frozenset((links_after[i], links_after[j])) for i, j in _joints_apart_pairs(after, m_after)
+                 if links_after[i].module == module_id or links_after[j].module == module_id}
+    deepest: dict[frozenset, float] = {}
+    request = fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
+
+    def side(geom):
+        if id(geom) in owner:
+            return owner[id(geom)]
+        return cm._body_ref(geom)
+
+    def callback(o1, o2, _data):
+        result = fcl.CollisionResult()
+        if fcl.collide(o1, o2, request, result):
+            for c in result.contacts:
+                a, b = side(c.o1), side(c.o2)
+                if a is None or b is None or a == b:
+                    continue
+                if not (a in new_refs or b in new_refs):
+                    continue
+                key = frozenset((a, b))
+                if key in excluded:
+                    continue
+                if c.penetration_depth > deepest.get(key, -1.0):
+                    deepest[key] = float(c.penetration_depth)
+        return False
+
+    small = fcl.DynamicAABBTreeCollisionManager()
+    small.registerObjects(objs)
+    small.setup()
+    with cm._lock:
+        cm._set_poses(model_of(before).fk(before.q_vector()))
+        if cm._objects:
+            cm._manager.collide(small, None, callback)
+        small.collide(None, callback)
+        if cm._floor is not None:
+            for o in objs:
+                callback(o, cm._floor, None)
+    out = []
+    for key, d in deepest.items():
+        if d <= tol.contact:
+            continue
+        a, b = sorted(key, key=lambda r: (isinstance(r, ObstacleRef), m_after.index.get(r, 0), str(r)))  # as full queries
+        out.append(Contact(a, b, d))
+    return sorted(out, key=lambda c: (-c.depth_m, str(c.a), str(c.b)))
+
+
+def _default_meshes():
+    from ._meshes import default_mesh_library
+
+    return default_mesh_library()
+
+
+def _type_exclusions(design: Design, module_id: str) -> list[tuple[LinkRef, LinkRef]]:
+    """A type's own excluded link pairs (collision_exclusions.pairs), as LinkRefs."""
+    t = design.type_of(module_id)
+    ex = getattr(t, "collision_exclusions", None)
+    pairs = getattr(ex, "pairs", None) or ()
+    return [(LinkRef(module_id, t.link_index(a)), LinkRef(module_id, t.link_index(b))) for a, b in pairs]
 
 
 def new_contacts(before: Iterable[Contact], after: Iterable[Contact]) -> list[Contact]:

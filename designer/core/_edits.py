@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Callable
 
-from ._collision import Contact, collisions, new_contacts
+from ._collision import Contact, collisions, new_contacts, new_module_contacts
 from ._design import Design, PortRef
 from ._errors import EditError
 
@@ -30,9 +30,21 @@ class CollisionError(EditError):
 
 
 def _refuse_new_collisions(before: Design, after: Design, what: str, retry: Callable[[int], Design] | None,
-                           twists: tuple[int, ...], twist: int, meshes: "MeshLibrary | None") -> Design:
-    old = collisions(before, meshes=meshes)
-    new = new_contacts(old, collisions(after, meshes=meshes))
+                           twists: tuple[int, ...], twist: int, meshes: "MeshLibrary | None",
+                           new_module: str | None = None) -> Design:
+    """``after``, unless it has contacts ``before`` did not; then CollisionError
+    naming them and the twists (``retry(k)``) that would not collide. With
+    ``new_module`` (an attach: nothing else moved), only that module's
+    contacts are looked for."""
+    if new_module is not None:
+        def found(d: Design) -> list[Contact]:
+            return new_module_contacts(before, d, new_module, meshes)
+    else:
+        old = collisions(before, meshes=meshes)
+
+        def found(d: Design) -> list[Contact]:
+            return new_contacts(old, collisions(d, meshes=meshes))
+    new = found(after)
     if not new:
         return after
     free: list[int] = []
@@ -44,7 +56,7 @@ def _refuse_new_collisions(before: Design, after: Design, what: str, retry: Call
                 trial = retry(k)
             except EditError:
                 continue
-            if not new_contacts(old, collisions(trial, meshes=meshes)):
+            if not found(trial):
                 free.append(k)
     worst = new[0]
     more = f" (and {len(new) - 1} more pair{'s' if len(new) > 2 else ''})" if len(new) > 1 else ""
@@ -69,7 +81,7 @@ def attach_checked(design: Design, type_name: str, port: int, to: PortRef | tupl
                     and k in design.type_of(to.module).twists)
     return _refuse_new_collisions(
         design, after, f"attach {type_name} port {port} to {to} (twist {twist})",
-        lambda k: design.attach(type_name, port, to, twist=k, module_id=mid), allowed, twist, meshes)
+        lambda k: design.attach(type_name, port, to, twist=k, module_id=mid), allowed, twist, meshes, new_module=mid)
 
 
 def connect_checked(design: Design, a: PortRef | tuple[str, int], b: PortRef | tuple[str, int], *, twist: int = 0,

@@ -301,6 +301,9 @@ class DesignerPage:
         epoch = self._counters()[1]
         self.client.wait_for(lambda: self._shared_epoch() >= epoch, timeout=self.timeout,
                              message=f"the shared changes of {what}")
+        # The views the designer computes off the edit path (metrics, the
+        # graph, collisions after a structural edit) follow: wait for them too.
+        self.harness.settle(self, timers=False)
         new = self._refusals()[seen:]
         if new and not expect_refusal:
             raise PageRefused(what, new[-1])
@@ -465,13 +468,13 @@ class DesignerHarness:
         self._pages.append(p)
         return p
 
-    def settle(self, page: DesignerPage | None = None, quiet: float | None = None) -> None:
+    def settle(self, page: DesignerPage | None = None, quiet: float | None = None, *, timers: bool = True) -> None:
         """Wait until the server has handled everything the pages sent (and
         what it scheduled after, such as the end of a drag) and the pages
         have received everything the server sent since. (``quiet`` is
         accepted for compatibility and ignored: this waits on markers, not
         on silence.)"""
-        if not self.app.wait_idle(self.timeout):
+        if not self.app.wait_idle(self.timeout, timers=timers):
             raise TimeoutError(f"the designer did not finish handling events within {self.timeout:.0f}s")
         epoch, marks = self.app.mark_streams()
         for p in [page] if page else self._pages:
