@@ -16,7 +16,9 @@ what a connected browser receives:
   page B receives per second;
 * **attach -> both pages**: page A clicks "Attach" (a robmat by port 1 at a
   leaf's free port 4), timed until the new module's link frames and the new
-  AIM and metrics have arrived at page A and at page B; then "Undo".
+  AIM have arrived at page A and at page B (the server time in brackets);
+  the metrics (computed after the edit, off its path) timed apart at page B;
+  then "Undo". (Before 8af20bc the metrics came with the edit.)
 
 ``--before REV`` also runs this script on the designer as of git revision REV
 (unpacked with ``git archive`` into a temporary folder, run in a subprocess)
@@ -202,7 +204,7 @@ def run_size(n: int, shape: str, moves: int, drag_s: float, edits: int) -> dict:
         settle(h, [a, b], 0.2)
 
         # Attach at a free leaf port 4, then Undo.
-        att_a, att_b, att_server = [], [], []
+        att_a, att_b, att_server, att_metrics = [], [], [], []
         for _ in range(edits):
             d0 = h.session.design
             leaf_mod = next(m.id for m in reversed(d0.modules) if 4 in d0.free_ports(m.id))
@@ -215,9 +217,12 @@ def run_size(n: int, shape: str, moves: int, drag_s: float, edits: int) -> dict:
             new_id = d0.new_module_id()
             aim0, met0 = md(a, "**AIM**"), md(a, "| metric |")
 
-            def arrived(c):
+            def arrived(c):  # the scene and the AIM (the metrics may follow: measured apart)
                 return (link_name(c, new_id, "base") is not None and link_name(c, new_id, "end") is not None
-                        and md(c, "**AIM**") not in (aim0, None) and md(c, "| metric |") not in (met0, None))
+                        and md(c, "**AIM**") not in (aim0, None))
+
+            def metrics_arrived(c):
+                return md(c, "| metric |") not in (met0, None)
 
             with Timed(h.session, "_changed") as tm:
                 t = time.perf_counter()
@@ -226,13 +231,15 @@ def run_size(n: int, shape: str, moves: int, drag_s: float, edits: int) -> dict:
                 att_a.append(time.perf_counter() - t)
                 b.wait_for(lambda: arrived(b), timeout=60)
                 att_b.append(time.perf_counter() - t)
+                b.wait_for(lambda: metrics_arrived(b), timeout=60)
+                att_metrics.append(time.perf_counter() - t)
                 settle(h, [a, b], 0.1)
             att_server += tm.times
             n0 = acks(a)
             a.click_button("Undo")
             a.wait_for(lambda: acks(a) > n0 and link_name(a, new_id, "base") is None, timeout=60)
             settle(h, [a, b], 0.2)
-        out.update(attach_a=att_a, attach_b=att_b, attach_server=att_server)
+        out.update(attach_a=att_a, attach_b=att_b, attach_server=att_server, attach_metrics=att_metrics)
         a.close()
         b.close()
     return out
@@ -251,7 +258,8 @@ def summarise(r: dict) -> dict:
         "move": f"{ms(r['move_lat'])} ms ({ms(r['move_server'])})",
         "drag": f"{r['drag_poses_per_s']:.0f}",
         "msgs": f"{statistics.median(r['move_msgs']):.0f}",
-        "attach": f"{ms(r['attach_a'])} / {ms(r['attach_b'])} ms",
+        "attach": f"{ms(r['attach_a'])} / {ms(r['attach_b'])} ms ({ms(r['attach_server'])})",
+        "metrics": f"{ms(r['attach_metrics'])} ms" if r.get("attach_metrics") else "-",
         "open": f"{r['open_kib']:,.0f} KiB",
     }
 
@@ -260,7 +268,8 @@ ROWS = [
     ("move", "slider move -> leaf pose at a page (of which server time)", "<= 10 ms at 64, <= 25 ms at 256"),
     ("drag", "distinct poses/s while dragging", ">= 60 at 256"),
     ("msgs", "messages per root-axis slider move", "proportional to the axes moved"),
-    ("attach", "attach -> page A / page B", "<= 25 ms at 64, <= 60 ms at 256"),
+    ("attach", "attach -> scene and AIM at page A / page B (server)", "<= 25 ms at 64, <= 60 ms at 256"),
+    ("metrics", "attach -> metrics at page B (computed after the edit)", "-"),
     ("open", "bytes to open the page", "<= 300 KiB at 256"),
 ]
 

@@ -77,12 +77,14 @@ class EnvironmentTab:
         if self.obstacle_dd.value != want:
             self.obstacle_dd.value = want
         self._show_selected(d)
-        from ..core._collision import collision_model_of
+        from ..core._collision import floor_height
 
-        try:
-            z = collision_model_of(d, self.app.meshes).floor_z
-        except Exception:  # noqa: BLE001 - the status line is best effort
-            z = None
+        z = None
+        if floor is not None:
+            try:
+                z = floor.z if floor.z != "auto" else floor_height(d, self.app.meshes)
+            except Exception:  # noqa: BLE001 - the status line is best effort
+                z = None
         if floor is None:
             head = ("**No floor.** Choose one above so that the checks see where the robot stands."
                     if d.modules else "**No floor.**")
@@ -175,9 +177,10 @@ class EnvironmentTab:
             x = float(P[:, 0].max()) + 0.15
         else:
             x = 0.3
-        from ..core._collision import collision_model_of
+        from ..core._collision import floor_height
 
-        z0 = collision_model_of(d, self.app.meshes).floor_z if d.env.floor is not None else None
+        fl = d.env.floor
+        z0 = None if fl is None else (fl.z if fl.z != "auto" else floor_height(d, self.app.meshes))
         half = (shape.get("size", (0, 0, 2 * shape.get("radius", 0.05)))[2] / 2 if kind == "box" else
                 shape.get("length", 2 * shape["radius"]) / 2 if kind == "cylinder" else shape["radius"])
         z = (z0 if z0 is not None else 0.0) + half

@@ -25,6 +25,10 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 
+JOB_START_DELAY_S = 0.03
+"""Views computed off the edit path start this long after the edit."""
+
+
 @dataclass(eq=False)
 class PageEvent:
     """One thing a browser did (or a connect/disconnect)."""
@@ -117,6 +121,10 @@ class EventWorker:
             self._jobs += 1
 
         def job():
+            # Let the edit's own messages go out first: viser serialises and
+            # sends them on its event loop, which this (pure-Python) work would
+            # otherwise slow down through the GIL.
+            time.sleep(JOB_START_DELAY_S)
             try:
                 result = compute()
             except Exception as e:  # noqa: BLE001 - handed on

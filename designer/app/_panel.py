@@ -151,6 +151,7 @@ class ClientPanel:
         self._lock = threading.RLock()
         self._sliders: dict[tuple[str, int], viser.GuiSliderHandle] = {}
         self._key_of_axis: dict[int, tuple[str, int]] = {}  # axis index -> slider key
+        self._slider_sig: dict[str, tuple] = {}  # module -> (type, axis names) its sliders show
         self._folders: dict[str, viser.GuiFolderHandle] = {}
         self._folder_types: dict[str, str] = {}
         self._sel_nodes: list = []
@@ -511,42 +512,47 @@ class ClientPanel:
             self._set_slider_values(d, None if structure else only_axes)
 
     def _sync_sliders(self, d) -> None:
+        """One folder of sliders per module with joint axes; only modules whose
+        type or axis names changed are touched (an edit elsewhere costs a
+        look at each module, not at each slider)."""
         gui = self.client.gui
         lay = d.layout
-        want: dict[tuple[str, int], tuple[str, float, float]] = {}
-        for m in d.modules:
-            t = d.catalog[m.type]
-            s = lay.axis_slices[m.id]
-            lim = t.axis_limits
-            for k in range(s.stop - s.start):
-                want[(m.id, k)] = (lay.axis_names[s.start + k], float(np.degrees(lim[k, 0])), float(np.degrees(lim[k, 1])))
-        for key in list(self._sliders):
-            if key not in want or self._folder_types.get(key[0]) != d.module(key[0]).type:
-                self._sliders.pop(key).remove()
+        names = lay.axis_names
         for mid in list(self._folders):
             if not d.has_module(mid) or self._folder_types.get(mid) != d.module(mid).type:
+                for key in [k for k in self._sliders if k[0] == mid]:
+                    self._sliders.pop(key).remove()
                 self._folders.pop(mid).remove()
                 self._folder_types.pop(mid, None)
-        q = d.q_vector()
+                self._slider_sig.pop(mid, None)
+        q = None
         for m in d.modules:
             s = lay.axis_slices[m.id]
             if s.stop == s.start:
                 continue
+            sig = (m.type, names[s])
+            if self._slider_sig.get(m.id) == sig:
+                continue
+            if q is None:
+                q = d.q_vector()
             if m.id not in self._folders:
                 with self._joints_tab:
                     self._folders[m.id] = gui.add_folder(f"{m.id} ({m.type})", expand_by_default=len(d.modules) <= 8)
                 self._folder_types[m.id] = m.type
+            lim = d.catalog[m.type].axis_limits
             for k in range(s.stop - s.start):
                 key = (m.id, k)
-                label, lo, hi = want[key]
+                label = names[s.start + k]
                 h = self._sliders.get(key)
                 if h is None:
                     with self._folders[m.id]:
-                        h = gui.add_slider(label, min=lo, max=hi, step=0.5, initial_value=float(np.degrees(q[s.start + k])))
+                        h = gui.add_slider(label, min=float(np.degrees(lim[k, 0])), max=float(np.degrees(lim[k, 1])),
+                                           step=0.5, initial_value=float(np.degrees(q[s.start + k])))
                     self._bind_slider(h, key)
                     self._sliders[key] = h
                 elif h.label != label:
                     h.label = label
+            self._slider_sig[m.id] = sig
         self._key_of_axis = {lay.axis_slices[mid].start + k: (mid, k) for (mid, k) in self._sliders}
         self.joints_md.content = (f"{len(self._sliders)} joint axes, in degrees." if self._sliders else "No joint axes.")
         loops = [c for c in self.app.session_model().chords if not c.rigid]

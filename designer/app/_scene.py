@@ -107,6 +107,7 @@ class SceneView:
         self._groups: dict[str, _Group] = {}
         self._types: dict[str, str] = {}
         self._colliding: set = set()
+        self._module_sig: dict[str, tuple] = {}  # module -> what its links' markers were made from
         self._env: dict[str, tuple[object, object, tuple]] = {}  # name -> (handle, shape, T_world)
         server.scene.add_frame(ROOT, show_axes=False)
         server.scene.add_frame(MESHES, show_axes=False)
@@ -138,9 +139,13 @@ class SceneView:
             for end in (c.a, c.b):
                 used_links.setdefault(end.module, set()).add(design.type_of(end.module).port(end.port).link)
         roots = {r for r, _ in design.roots}
+        sigs = {m.id: (m.type, frozenset(free[m.id]), m.id in roots, frozenset(used_links.get(m.id, ())))
+                for m in design.modules}
         for i, l in enumerate(model.links):
             spec = design.type_of(l.module).links[l.index]
             nodes = self._links.get(l)
+            if nodes is not None and self._module_sig.get(l.module) == sigs[l.module]:
+                continue  # its ports, root and end marks are as they were
             if nodes is None:
                 frame = scene.add_frame(names[l], show_axes=False)
                 nodes = _LinkNodes(names[l], frame)
@@ -152,6 +157,7 @@ class SceneView:
             is_leaf_end = len(t.links) >= 2 and l.index == len(t.links) - 1 and spec.name not in used_links.get(l.module, ())
             self._sync_extras(design, l, spec, nodes, free[l.module], is_root=(l.index == 0 and l.module in roots),
                               is_end=spec.end_effector or is_leaf_end)
+        self._module_sig = sigs
         self._sync_groups(design, model)
         self.sync_environment(design)
         self.set_poses(design, poses)

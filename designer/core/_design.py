@@ -205,18 +205,19 @@ class Design:
     def layout(self) -> Layout:
         links: list[LinkRef] = []
         joints: list[JointRef] = []
-        walked: set[str] = set()
-        done_conn: set[int] = set()
         axis_names: list[str] = []
         slices: dict[str, slice] = {}
+        # A connection is numbered when the later of its two modules is walked
+        # (in connection order): group them by that module, in one pass.
+        order = {m.id: k for k, m in enumerate(self.modules)}
+        closes_at: dict[str, list[int]] = {}
+        for ci, c in enumerate(self.connections):
+            last = c.a.module if order.get(c.a.module, -1) >= order.get(c.b.module, -1) else c.b.module
+            closes_at.setdefault(last, []).append(ci)
         for m in self.modules:
             t = self.catalog[m.type]
-            walked.add(m.id)
             links.extend(LinkRef(m.id, i) for i in range(len(t.links)))
-            for ci, c in enumerate(self.connections):
-                if ci not in done_conn and c.a.module in walked and c.b.module in walked:
-                    done_conn.add(ci)
-                    joints.append(JointRef("connector", None, ci))
+            joints.extend(JointRef("connector", None, ci) for ci in closes_at.get(m.id, ()))
             for ji in range(len(t.joints)):
                 joints.append(JointRef("internal", m.id, ji))
         link_labels = {l: f"L{i + 1}" for i, l in enumerate(links)}
