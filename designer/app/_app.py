@@ -43,6 +43,32 @@ warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection"
 TOMBSTONE_S = 3.0
 """A taken port's marker stays (hidden) this long, so clicks already sent still get an answer."""
 
+def _share_prop_hints() -> None:
+    """viser 1.1.1 computes ``typing.get_type_hints`` of a handle's props class
+    once per handle (a cached_property on the instance): about 0.35 ms for
+    every scene node made, most of an attach's server time at 64 modules.
+    The hints belong to the class: compute them once per class."""
+    from functools import cached_property
+    from typing import get_type_hints
+
+    from viser import _assignable_props_api as api
+
+    cache: dict[type, dict] = {}
+
+    def hints(self):
+        t = type(self._impl.props)
+        h = cache.get(t)
+        if h is None:
+            h = cache[t] = get_type_hints(t)
+        return h
+
+    prop = cached_property(hints)
+    prop.__set_name__(api.AssignablePropsBase, "_prop_hints")
+    api.AssignablePropsBase._prop_hints = prop
+
+
+_share_prop_hints()
+
 ECHO_AFTER_S = 0.2
 PHYSICS_EVERY_S = 0.1
 """A page that has not moved a slider for this long is sent the design's value of it."""
