@@ -160,3 +160,29 @@ def test_example_task_finds_a_three_module_arm_that_reaches_every_target_by_desi
         link = next(x for x in json.loads(fk.stdout)["links"] if x["label"] == t["link"])
         p_world = np.array(link["T_world_link"])[:3, 3]
         assert np.linalg.norm(p_world - spec["position"]) <= spec["tolerance"]
+
+
+def test_the_local_cluster_admits_only_this_process():
+    """A Dask scheduler runs any function a client sends: the local cluster listens on loopback only and
+    talks mutual TLS with a certificate made for it, so another local user cannot connect."""
+    from dask.distributed import Client
+
+    from designer.explore._search import _Cluster
+
+    cluster = _Cluster(1, None)
+    try:
+        address = cluster.cluster.scheduler_address
+        assert address.startswith("tls://127.0.0.1:")
+        assert cluster.client.submit(sum, [1, 2]).result(timeout=30) == 3
+        dash = cluster.cluster.dashboard_link
+        assert dash.startswith("http://127.0.0.1:") and ":8787/" not in dash
+        from distributed.security import Security
+
+        with pytest.raises(Exception):
+            Client(address, timeout="3s")  # no certificate
+        with pytest.raises(Exception):
+            Client(address, timeout="3s", security=Security.temporary())  # a certificate of its own making
+        with pytest.raises(Exception):
+            Client(address.replace("tls://", "tcp://"), timeout="3s")  # plain TCP
+    finally:
+        cluster.close()

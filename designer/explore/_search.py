@@ -107,6 +107,7 @@ class _Cluster:
 
     def __init__(self, workers: int | None, scheduler: str | None):
         from dask.distributed import Client, LocalCluster
+        from distributed.security import Security
 
         self.cluster = None
         if scheduler:
@@ -119,9 +120,15 @@ class _Cluster:
             env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
             old = signal.signal(signal.SIGINT, signal.SIG_IGN)  # the workers leave Ctrl-C to this process
             try:
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                            silence_logs=logging.ERROR, env=env)
-                self.client = Client(self.cluster)
+                # Loopback only, and mutual TLS with a certificate made for this cluster: a Dask
+                # scheduler runs whatever a client sends it, so no other local user may connect.
+                # (dashboard_address=None does not turn the dashboard off, dask/distributed#8136:
+                # it gets a random loopback port instead of 8787 on every address.)
+                security = Security.temporary()
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                            protocol="tls://", security=security,
+                                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=env)
+                self.client = Client(self.cluster, security=security)
             finally:
                 signal.signal(signal.SIGINT, old)
         self.n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
