@@ -10,6 +10,7 @@
     designer check FILE [--q VALUES.json]
     designer workspace FILE --samples N [--tool LINK] [-o cloud.ply]
     designer serve [--host H] [--port P] [--design FILE] [--autosave PATH] [--token T] [--allow-origin O]
+                   [--explore-workers N | --scheduler ADDRESS]
 
 FILE is a design file or an AIM JSON file (bare or full). Bad input prints
 what is wrong and where, never a traceback, and exits with status 2.
@@ -280,7 +281,8 @@ def cmd_serve(a) -> int:
     from .app import serve
 
     return serve(host=a.host, port=a.port, design_file=a.design, autosave=a.autosave, catalog_file=a.catalog,
-                 examples_dir=a.examples, token=a.token, allow_origins=a.allow_origin)
+                 examples_dir=a.examples, token=a.token, allow_origins=a.allow_origin,
+                 explore_workers=a.explore_workers, scheduler=a.scheduler)
 
 
 def _positive_int(text: str) -> int:
@@ -348,7 +350,12 @@ def build_parser() -> argparse.ArgumentParser:
                          "proxy (repeatable)")
     sp.add_argument("--design", metavar="FILE", help="open this design instead of the embedded default")
     sp.add_argument("--autosave", metavar="PATH", help="autosave file (default: ~/.local/state/modular-designer/autosave.json)")
-    sp.add_argument("--examples", metavar="DIR", help="folder of example designs to offer")
+    sp.add_argument("--examples", metavar="DIR", help="folder of example designs to offer (its tasks/ folder: "
+                                                     "the Explore tab's tasks)")
+    sp.add_argument("--explore-workers", type=_positive_int, metavar="N",
+                    help="worker processes of the Explore tab's searches (default: one less than the cores, at least 1)")
+    sp.add_argument("--scheduler", metavar="ADDRESS",
+                    help="run the Explore tab's searches on this Dask scheduler (tcp://host:8786) instead")
     __import__(f"{__package__}._cli_catalog", fromlist=["*"]).add_catalog_commands(sub)  # designer catalog ...
     from ._cli_physics import register as physics_commands
 

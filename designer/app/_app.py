@@ -25,6 +25,7 @@ from ..core._meshes import MeshLibrary
 from ..examples import default_design
 from ..session import Change, Session
 from ._events import EventWorker, PageEvent, merge_slider_runs
+from ._explorer import Explorer
 from ._graph_svg import graph_svg
 from ._guard import AccessPolicy, guarded_server
 from ._panel import (
@@ -70,8 +71,11 @@ def _share_prop_hints() -> None:
 _share_prop_hints()
 
 ECHO_AFTER_S = 0.2
-PHYSICS_EVERY_S = 0.1
 """A page that has not moved a slider for this long is sent the design's value of it."""
+PHYSICS_EVERY_S = 0.1
+EXPLORE_EVERY_S = 0.2
+"""A running search's progress reaches the pages at most this often."""
+TARGET_COLOR = (240, 140, 20)
 
 
 class DesignerApp:
@@ -85,6 +89,8 @@ class DesignerApp:
         meshes: MeshLibrary | None = None,
         access: AccessPolicy | None = None,
         label: str = "Modular Designer",
+        explore_workers: int | None = None,
+        explore_scheduler: str | None = None,
     ):
         self.session = session or Session(default_design())
         self.examples_dir = Path(examples_dir) if examples_dir else None
@@ -101,8 +107,15 @@ class DesignerApp:
         self._epoch = 0
         self._epoch_md = self.server.gui.add_markdown("epoch 0", visible=False)
         self._panels: dict[int, ClientPanel] = {}
-        self._derived: tuple | None = None  # (design, (metrics markdown, graph svg))
+        self._derived: tuple | None = None  # (design, (metrics, graph svg, canonical hash))
+        self._example_hashes: dict[str, tuple[float, str | None]] = {}  # example -> (mtime, hash)
         self.events = EventWorker(self._handle_events)
+        self.targets_shown = True
+        self._target_nodes: list = []
+        self.explorer = Explorer(lambda: self.session.catalog, self.examples_dir / "tasks" if self.examples_dir else None,
+                                 workers=explore_workers, scheduler=explore_scheduler, on_change=self._explore_changed)
+        self._explore_task_version = -1
+        self._explore_results: tuple = ()
         self.scene = SceneView(self.server, meshes=self.meshes, on_port_click=self._port_clicked,
                                on_module_click=self._module_clicked, on_warning=self.session._warn,
                                defer=self._defer)
@@ -112,6 +125,7 @@ class DesignerApp:
             self._unwarn = self.session.on_warning(self._on_warning)
         self.server.on_client_connect(self._client_connected)
         self.server.on_client_disconnect(self._client_disconnected)
+        self._show_explore()
 
     # ---------------------------------------------------------------
     @property
@@ -352,7 +366,41 @@ class DesignerApp:
     def derived_views(self, design: Design) -> tuple[str, str] | None:
         """(metrics markdown, graph SVG) of ``design`` if already computed."""
         hit = self._derived
-        return hit[1] if hit is not None and hit[0] is design else None
+        if hit is None or hit[0] is not design:
+            return None
+        m, svg, h = hit[1]
+        return metrics_markdown({**m, "robot_hash": h, "same_robot_as": self.same_robot_text(h)}), svg
+
+    def same_robot_text(self, h: str | None) -> str:
+        """Which example or listed search result is the same robot as the design of hash ``h``."""
+        if h is None:
+            return "-"
+        same = [f"example {name}" for name, (_t, eh) in sorted(self._example_hashes.items()) if eh == h]
+        res = self.explorer.known_hashes().get(h)
+        if res:
+            same.append(res)
+        return ", ".join(same) or "none of the examples or search results"
+
+    def _update_example_hashes(self) -> None:
+        """Canonical hashes of the examples (each read once, again when its file changes)."""
+        from ..core import load
+        from ..core._canonical import canonical_hash
+
+        if not self.examples_dir or not self.examples_dir.is_dir():
+            return
+        for path in sorted(self.examples_dir.glob("*.json")):
+            try:
+                mtime = path.stat().st_mtime
+            except OSError:
+                continue
+            old = self._example_hashes.get(path.stem)
+            if old is not None and old[0] == mtime:
+                continue
+            try:
+                h = canonical_hash(load(path, catalog=self.session.catalog))
+            except Exception:  # noqa: BLE001 - an example that does not load is simply not compared
+                h = None
+            self._example_hashes[path.stem] = (mtime, h)
 
     def refresh_derived(self) -> None:
         design = self.session.design
@@ -361,7 +409,10 @@ class DesignerApp:
         session = self.session
 
         def compute():
-            return metrics_markdown(session.metrics_of(design)), graph_svg(design)
+            from ..core._canonical import canonical_hash
+
+            self._update_example_hashes()
+            return session.metrics_of(design), graph_svg(design), canonical_hash(design) if design.modules else None
 
         def then(result):
             if isinstance(result, Exception):
@@ -374,15 +425,84 @@ class DesignerApp:
                     self._derived = (self.session.design, result)  # the same structure (a pose moved since)
                 else:
                     return  # another edit came meanwhile: its own job follows
-            with self.session.lock:
-                for panel in list(self._panels.values()):
-                    try:
-                        panel.show_derived(*result)
-                    except Exception:  # noqa: BLE001 - a gone browser
-                        pass
-            self._flush()
+            self._reshow_derived()
 
         self.events.run_off_worker(compute, then)
+
+    def _reshow_derived(self) -> None:
+        """Send the current design's metrics and graph to every page (if computed)."""
+        with self.session.lock:
+            views = self.derived_views(self.session.design)
+            if views is None:
+                return
+            for panel in list(self._panels.values()):
+                try:
+                    panel.show_derived(*views)
+                except Exception:  # noqa: BLE001 - a gone browser
+                    pass
+        self._flush()
+
+    # ------------------------------------------------------- explore
+    def _explore_changed(self) -> None:
+        """The explorer changed: after a page's action (on the event worker) the
+        pages follow at once; a running search's progress, throttled."""
+        events = getattr(self, "events", None)
+        if events is None:
+            return
+        if events.on_worker():
+            self._show_explore()
+        else:
+            events.schedule_once(("explore",), EXPLORE_EVERY_S, self._show_explore)
+
+    def _show_explore(self) -> None:
+        st = self.explorer.state()
+        with self.session.lock:
+            if st.task_version != self._explore_task_version:
+                self._explore_task_version = st.task_version
+                self._show_target_nodes(st.task)
+            for panel in list(self._panels.values()):
+                try:
+                    panel.show_explore()
+                except Exception:  # noqa: BLE001 - a gone browser
+                    pass
+        if st.results != self._explore_results:
+            self._explore_results = st.results
+            self._reshow_derived()  # 'same robot as' names the results
+        self._flush()
+
+    def show_targets(self, shown: bool) -> None:
+        """Show or hide the task's targets in the 3-D view (every page)."""
+        self.targets_shown = bool(shown)
+        with self.session.lock:
+            for h in self._target_nodes:
+                h.visible = self.targets_shown
+            for panel in list(self._panels.values()):
+                try:
+                    panel.show_explore()
+                except Exception:  # noqa: BLE001
+                    pass
+
+    def _show_target_nodes(self, task) -> None:
+        """The task's targets as small spheres (radius: the tolerance, at least 4 mm), pose targets with a frame."""
+        import viser.transforms as vtf
+
+        for h in self._target_nodes:
+            h.remove()
+        self._target_nodes = []
+        if task is None:
+            return
+        scene = self.server.scene
+        for name, t in zip(task.target_names(), task.targets):
+            p = tuple(float(x) for x in t.point)
+            base = f"/explore_targets/{name}"
+            self._target_nodes.append(scene.add_icosphere(base, radius=max(t.tolerance, 0.004), color=TARGET_COLOR,
+                                                          position=p, opacity=0.8, visible=self.targets_shown,
+                                                          cast_shadow=False))
+            if t.pose is not None:
+                R = np.asarray(t.pose, dtype=float)[:3, :3]
+                self._target_nodes.append(scene.add_frame(f"{base}_frame", axes_length=0.04, axes_radius=0.002,
+                                                          wxyz=vtf.SO3.from_matrix(R).wxyz, position=p,
+                                                          visible=self.targets_shown))
 
     def _refresh_physics(self) -> None:
         with self.session.lock:
@@ -448,6 +568,7 @@ class DesignerApp:
             return self._epoch, {cid: p.mark() for cid, p in list(self._panels.items())}
 
     def stop(self) -> None:
+        self.explorer.close()
         self._unsubscribe()
         self._unwarn()
         self.events.stop()

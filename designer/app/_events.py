@@ -24,7 +24,6 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
-
 JOB_START_DELAY_S = 0.03
 """Views computed off the edit path start this long after the edit."""
 
@@ -97,6 +96,10 @@ class EventWorker:
             self._timers[key] = (due, fn)
             self._background.discard(key)
             self._cond.notify()
+
+    def on_worker(self) -> bool:
+        """Whether the caller runs on the worker thread (applying an event)."""
+        return threading.current_thread() is self._thread
 
     def pending(self, client_id: int, key: Any) -> bool:
         with self._cond:

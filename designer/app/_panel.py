@@ -23,6 +23,7 @@ from ..core import Design, DesignerError, EditError, PortRef
 from ..core._environment import new_design_environment
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
+from ._explore_tab import ExploreTab
 
 if TYPE_CHECKING:
     from ._app import DesignerApp
@@ -207,6 +208,8 @@ class ClientPanel:
             self.worst_md = gui.add_markdown("")
         with tabs.add_tab("Surroundings", icon=viser.Icon.BOX):
             self.env_tab = EnvironmentTab(self, gui)
+        with tabs.add_tab("Explore", icon=viser.Icon.SEARCH):
+            self.explore_tab = ExploreTab(self, gui)
         with tabs.add_tab("Files", icon=viser.Icon.FILES):
             self.dl_aim = gui.add_button("Download AIM JSON")
             self.dl_design = gui.add_button("Download design JSON")
@@ -647,6 +650,10 @@ class ClientPanel:
     def show_environment(self) -> None:
         with self._lock:
             self.env_tab.show()
+
+    def show_explore(self) -> None:
+        with self._lock:
+            self.explore_tab.show()
 
     def show_collisions(self, text: str) -> None:
         with self._lock:

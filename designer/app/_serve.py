@@ -78,7 +78,8 @@ def listening_urls(host: str, port: int, token: str | None) -> tuple[str, list[s
 
 def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None = None,
           autosave: str | None = None, catalog_file: str | None = None, examples_dir: str | None = None,
-          token: str | None = None, allow_origins: list[str] | None = None) -> int:
+          token: str | None = None, allow_origins: list[str] | None = None, explore_workers: int | None = None,
+          scheduler: str | None = None) -> int:
     """Start the designer and run until interrupted (SIGINT/SIGTERM)."""
     check_address(host, port)
     token = token or os.environ.get(TOKEN_ENV) or None
@@ -129,7 +130,8 @@ def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None 
         # Before anything is printed: a SIGTERM sent as soon as the address
         # appears must still stop the designer gracefully (final autosave).
         signal.signal(signal.SIGTERM, lambda *_: stop.set())
-        app = DesignerApp(session, host=host, port=port, examples_dir=examples, access=access)
+        app = DesignerApp(session, host=host, port=port, examples_dir=examples, access=access,
+                          explore_workers=explore_workers, explore_scheduler=scheduler)
         try:
             real = app.port
             if port and real != port:

@@ -5,8 +5,8 @@ when a search runs; designer.core never imports this package.
 """
 
 from ._evaluate import evaluate, rank_key, reach_bound
-from ._search import SearchResult, candidates, search
+from ._search import SearchProgress, SearchResult, SearchStopped, candidates, search
 from ._task import TaskDocument, load_task, parse_task
 
-__all__ = ["SearchResult", "TaskDocument", "candidates", "evaluate", "load_task", "parse_task", "rank_key",
-           "reach_bound", "search"]
+__all__ = ["SearchProgress", "SearchResult", "SearchStopped", "TaskDocument", "candidates", "evaluate", "load_task",
+           "parse_task", "rank_key", "reach_bound", "search"]

@@ -25,9 +25,11 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from ..core import DesignerError, design_document, dumps, enumerate_robots, load
 from ..core._io import parse_design_document
@@ -50,13 +52,36 @@ class SearchResult:
     top_files: list[dict] = field(default_factory=list)
 
 
-def candidates(task: TaskDocument, catalog) -> list[dict]:
-    """The task's candidates, fewest modules first, then by hash."""
+@dataclass(frozen=True)
+class SearchProgress:
+    """Where a running search is (handed to ``search(on_progress=...)``)."""
+
+    phase: str  # "enumerating", "starting workers", "evaluating", "done"
+    candidates: int = 0  # in the task
+    todo: int = 0  # not in the output yet when the search started
+    evaluated: int = 0  # by this run so far
+    reaching: int = 0  # records so far that reach every target
+    size: int | None = None  # modules of the candidates being evaluated
+    rate: float = 0.0  # candidates per second of evaluation so far
+    record: dict | None = None  # the record just written, if any
+
+
+class SearchStopped(Exception):
+    """Raised inside the search when ``should_stop()`` says so."""
+
+
+def candidates(task: TaskDocument, catalog, *, max_candidates: int | None = None,
+               should_stop: Callable[[], bool] | None = None) -> list[dict]:
+    """The task's candidates, fewest modules first, then by hash. More than
+    ``max_candidates`` is refused (DesignerError) before they are all listed."""
     limits = task.limits
     env = task.environment()
     out = []
-    for r in enumerate_robots(catalog, list(task.modules), task.size, twists=task.twists, rooted=True,
-                              root_types=task.root_types, max_counts={t: hi for t, (_, hi) in limits.items()}):
+    for n, r in enumerate(enumerate_robots(catalog, list(task.modules), task.size, twists=task.twists, rooted=True,
+                                           root_types=task.root_types,
+                                           max_counts={t: hi for t, (_, hi) in limits.items()})):
+        if should_stop is not None and n % 256 == 255 and should_stop():
+            raise SearchStopped
         counts = {t: r.types.count(t) for t in limits}
         if any(counts[t] < lo for t, (lo, _) in limits.items()):
             continue
@@ -64,6 +89,9 @@ def candidates(task: TaskDocument, catalog) -> list[dict]:
         if env is not None:
             d = d.with_environment(env)
         out.append({"hash": r.hash, "modules": r.n_modules, "design": design_document(d)})
+        if max_candidates is not None and len(out) > max_candidates:
+            raise DesignerError(f"the task has more than {max_candidates} candidates; narrow it (fewer modules, "
+                                "twists 0, fewer types) or run it with designer search")
     out.sort(key=lambda c: (c["modules"], c["hash"]))
     return out
 
@@ -118,7 +146,8 @@ class _Cluster:
         else:
             n = workers or os.cpu_count() or 1
             env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
-            old = signal.signal(signal.SIGINT, signal.SIG_IGN)  # the workers leave Ctrl-C to this process
+            main = threading.current_thread() is threading.main_thread()
+            old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None  # workers leave Ctrl-C to us
             try:
                 # Loopback only, and mutual TLS with a certificate made for this cluster: a Dask
                 # scheduler runs whatever a client sends it, so no other local user may connect.
@@ -130,7 +159,8 @@ class _Cluster:
                                             dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=env)
                 self.client = Client(self.cluster, security=security)
             finally:
-                signal.signal(signal.SIGINT, old)
+                if main:
+                    signal.signal(signal.SIGINT, old)
         self.n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         self._data = None
 
@@ -153,7 +183,8 @@ class _Cluster:
                 pass
 
 
-def _evaluate_all(cluster: _Cluster, pending: list[dict], task_data: dict, write, bar) -> None:
+def _evaluate_all(cluster: _Cluster, pending: list[dict], task_data: dict, write, bar,
+                  should_stop: Callable[[], bool] | None = None) -> None:
     from dask.distributed import as_completed
 
     client = cluster.client
@@ -170,6 +201,8 @@ def _evaluate_all(cluster: _Cluster, pending: list[dict], task_data: dict, write
                 write(rec)
                 if bar is not None:
                     bar.update(1)
+            if should_stop is not None and should_stop():
+                raise SearchStopped
             nxt = next(it, None)
             if nxt is not None:
                 futures.append(client.submit(evaluate_batch, nxt, task_future, pure=False))
@@ -192,16 +225,27 @@ def _take(it, n):
 
 def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, workers: int | None = None,
            scheduler: str | None = None, progress: bool | None = None, top_dir: str | Path | None = None,
-           source: str = "task") -> SearchResult:
+           source: str = "task", on_progress: Callable[[SearchProgress], None] | None = None,
+           should_stop: Callable[[], bool] | None = None, max_candidates: int | None = None) -> SearchResult:
     """Run the search (see the module doc); writes ``output`` (JSON lines) and
-    the best ``top`` designs into ``top_dir``. Ctrl-C stops cleanly: the
-    result says ``interrupted`` and everything evaluated is in ``output``."""
+    the best ``top`` designs into ``top_dir``. Ctrl-C (or ``should_stop()``
+    becoming true, checked after each batch) stops cleanly: the result says
+    ``interrupted`` and everything evaluated is in ``output``.
+    ``on_progress`` is called (in this thread) at each phase and record;
+    ``max_candidates`` refuses a task with more candidates (DesignerError)."""
     catalog = task_catalog(task, source, catalog)
     task_data = task.model_dump(mode="json")
     key = task_key(task_data)
     output = Path(output)
     t0 = time.perf_counter()
-    cands = candidates(task, catalog)
+    tell = on_progress or (lambda _p: None)
+    tell(SearchProgress("enumerating"))
+    try:
+        cands = candidates(task, catalog, max_candidates=max_candidates, should_stop=should_stop)
+    except SearchStopped:
+        res = SearchResult(0, 0, 0, [], [], interrupted=True, seconds=time.perf_counter() - t0)
+        tell(SearchProgress("done"))
+        return res
     if not cands:
         raise DesignerError(f"{source}: no robot can be built from {', '.join(task.modules)} within the task's limits")
     done = read_results(output, key)
@@ -210,6 +254,15 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
     for c in cands:
         by_size.setdefault(c["modules"], []).append(c)
     result = SearchResult(len(cands), 0, resumed, [], [])
+    state = {"todo": 0, "size": None, "t_eval": None, "eval_before": 0.0}
+    wanted = {c["hash"] for c in cands}
+    reaching = [sum(1 for h, r in done.items() if r["score"]["feasible"] and h in wanted)]
+
+    def snapshot(phase: str, rec: dict | None = None) -> SearchProgress:
+        secs = state["eval_before"] + (time.perf_counter() - state["t_eval"] if state["t_eval"] else 0.0)
+        return SearchProgress(phase, len(cands), state["todo"], result.evaluated, reaching[0], state["size"],
+                              result.evaluated / secs if secs > 0 else 0.0, rec)
+
     cluster = None
     bar = None
     interrupted = False
@@ -222,10 +275,13 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
             f.flush()
             done[rec["hash"]] = rec
             result.evaluated += 1
+            reaching[0] += bool(rec["score"]["feasible"])
+            tell(snapshot("evaluating", rec))
 
         try:
             show = progress if progress is not None else sys.stderr.isatty()
             todo = [c for c in cands if c["hash"] not in done]
+            state["todo"] = len(todo)
             if show and todo:
                 from tqdm import tqdm
 
@@ -239,14 +295,20 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
                 pending = [c for c in by_size[size] if c["hash"] not in done]
                 if not pending:
                     continue
+                if should_stop is not None and should_stop():
+                    raise SearchStopped
+                state["size"] = size
                 if cluster is None:
+                    tell(snapshot("starting workers"))
                     cluster = _Cluster(workers, scheduler)
-                t_eval = time.perf_counter()
+                t_eval = state["t_eval"] = time.perf_counter()
+                tell(snapshot("evaluating"))
                 try:
-                    _evaluate_all(cluster, pending, task_data, write, bar)
+                    _evaluate_all(cluster, pending, task_data, write, bar, should_stop)
                 finally:
                     result.eval_seconds += time.perf_counter() - t_eval
-        except KeyboardInterrupt:
+                    state["eval_before"], state["t_eval"] = result.eval_seconds, None
+        except (KeyboardInterrupt, SearchStopped):
             interrupted = True
         finally:
             if bar is not None:
@@ -256,11 +318,11 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
     result.interrupted = interrupted
     result.seconds = time.perf_counter() - t0
     result.rate = result.evaluated / result.eval_seconds if result.eval_seconds > 0 else 0.0
-    wanted = {c["hash"] for c in cands}
     result.records = sorted((r for h, r in done.items() if h in wanted), key=lambda r: rank_key(r, task.objective))
     result.top = result.records[:top]
     folder = Path(top_dir) if top_dir else output.with_name(output.stem + "_top")
     result.top_files = write_top(result.top, folder, catalog, task)
+    tell(snapshot("done"))
     return result
 
 

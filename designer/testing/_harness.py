@@ -32,7 +32,6 @@ import numpy as np
 from ..core import Design
 from ._client import ViserTestClient
 
-
 _LINK_COMPONENT = re.compile(r"([A-Za-z0-9_.-]+):([^/]+)")
 _PORT_NODE = re.compile(r"/([A-Za-z0-9_.-]+):([^/]+)/port(\d+)$")
 
@@ -423,6 +422,84 @@ class DesignerPage:
             raise LookupError(f"the page offers no example {name!r} (offered: {_some(offered)})")
         self.choose("Example", name)
         return self.press("Open example", expect_refusal=expect_refusal)
+
+    # ---------------------------------------------------------- explore
+    def explore_status(self) -> str:
+        """The Explore tab's status (task, progress, what happened last)."""
+        return self._md_starting("**Explore**") or ""
+
+    def explore_task(self, name: str) -> None:
+        """Load one of the offered example tasks."""
+        offered = self.client.gui_by_label("Task", type="dropdown").props.get("options", ())
+        if name not in offered:
+            raise LookupError(f"the page offers no task {name!r} (offered: {_some(offered)})")
+        self.choose("Task", name)
+
+    def upload_task(self, filename: str, content: bytes, *, expect_refusal: bool = False) -> str | None:
+        return self._do(lambda: self.client.upload_file("Open task file", filename, content),
+                        f"opening task {filename}", expect_refusal)
+
+    def edit_task(self, *, modules: str | None = None, max_modules: int | None = None, twists: str | None = None,
+                  floor: bool | None = None, targets: str | None = None) -> None:
+        """Type into the Explore tab's task fields (applied at Start search)."""
+        for label, value in (("Modules", modules), ("Most modules", max_modules), ("Twists", twists),
+                             ("Floor under the root", floor), ("Targets", targets)):
+            if value is None:
+                continue
+            el = self.client.gui_by_label(label)
+            if el.value == value:
+                continue
+            self._do(lambda el=el, value=value: self.client.set_gui_value(el, value), f"setting {label!r}")
+
+    def task_fields(self) -> dict[str, Any]:
+        return {k: self.client.gui_value(label) for k, label in (
+            ("modules", "Modules"), ("max_modules", "Most modules"), ("twists", "Twists"),
+            ("floor", "Floor under the root"), ("targets", "Targets"))}
+
+    def start_search(self, *, wait: bool = True, timeout: float = 300.0, expect_refusal: bool = False) -> str | None:
+        """Press Start search; with ``wait``, return once the page says the search
+        ended (done, stopped or failed) and its results have arrived."""
+        refused = self.press("Start search", expect_refusal=expect_refusal)
+        if refused is not None or not wait:
+            return refused
+        self.wait_search(timeout)
+        return None
+
+    def wait_search(self, timeout: float = 300.0) -> str:
+        """Wait until the page says the search ended; returns the status."""
+        ended = re.compile(r"^(⚠ )?(Done:|Stopped after|The search could not run|The search failed)", re.M)
+        self.client.wait_for(lambda: ended.search(self.explore_status()) is not None, timeout=timeout,
+                             message="the search to end")
+        self.harness.settle(self)
+        return self.explore_status()
+
+    def show_task_targets(self, shown: bool) -> None:
+        """Tick or untick 'Show targets in the 3-D view'."""
+        el = self.client.gui_by_label("Show targets in the 3-D view", type="checkbox")
+        if bool(el.value) != bool(shown):
+            self._do(lambda: self.client.set_gui_value(el, bool(shown)), f"showing the targets: {shown}")
+
+    def stop_search(self) -> None:
+        self.press("Stop search")
+
+    def search_results(self) -> list[dict[str, str]]:
+        """The ranked results table as rows (rank, modules, types, reached, ...)."""
+        md = self._md_starting("| rank |")
+        if md is None:
+            return []
+        lines = [ln for ln in md.splitlines() if ln.startswith("|")]
+        head = [h.strip() for h in lines[0].strip("|").split("|")]
+        return [dict(zip(head, (c.strip() for c in ln.strip("|").split("|")))) for ln in lines[2:]]
+
+    def open_result(self, rank: int, target: str | None = None, *, expect_refusal: bool = False) -> str | None:
+        """Open search result ``rank`` as the design (posed at ``target``, default the first it reaches)."""
+        offered = self.client.gui_by_label("Result", type="dropdown").props.get("options", ())
+        label = next((o for o in offered if o.split(":", 1)[0] == str(rank)), None)
+        if label is None:
+            raise LookupError(f"the page offers no result of rank {rank} (offered: {_some(offered)})")
+        self.choose("Result", label)
+        self.choose("Pose at target", target or "(the first it reaches)")
+        return self.press("Open result", expect_refusal=expect_refusal)
 
 
 def _marks_reached(page: "DesignerPage", mark: int, epoch: int):

@@ -1,0 +1,243 @@
+"""The Explore tab of a page: a task, its search in the background, the ranked results.
+
+The task comes from ``examples/tasks`` (the Task dropdown), from a task file
+(Open task file), or from the fields below them: modules and how many of
+each, the most modules, the twists, a floor, and position targets as lines
+``name x y z tolerance``. Start search applies the fields and starts the
+search (the page stays usable; every page shows its progress); the results
+table ranks what it found with scores and metrics; Open result makes one the
+current design (undoable), posed at a target it reaches. Like the rest of
+the panel, callbacks only record events; the app's worker runs these
+methods. The state lives in the app's Explorer (``_explorer.py``).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from ..core import DesignerError
+from ._events import PageEvent
+from ._explorer import (
+    EDITED,
+    describe_types,
+    has_pose_targets,
+    modules_text,
+    score_text,
+    targets_text,
+)
+
+if TYPE_CHECKING:
+    from ._panel import ClientPanel
+
+RESULTS_SHOWN = 10
+NO_RESULT = "(no results yet)"
+FIRST_REACHED = "(the first it reaches)"
+HEAD = "**Explore**"
+
+
+def progress_markdown(st) -> str:
+    """The progress line of the tab."""
+    task = st.task
+    title = (task.title or "untitled task") if task is not None else "no task"
+    lines = [f"{HEAD}: {title}, {st.source}" if st.source == EDITED else f"{HEAD}: {title} ({st.source})"]
+    if st.running:
+        if st.phase == "enumerating":
+            lines.append("Listing the candidates (every robot the task's modules make)...")
+        elif st.phase == "starting workers":
+            lines.append(f"Starting the search's workers; {st.candidates:,} candidates to evaluate...")
+        else:
+            lines.append(f"Evaluating {st.size or '?'}-module candidates: {st.evaluated:,} of {st.todo:,} "
+                         f"({st.rate:.1f} per s); {st.reaching:,} reach every target so far.")
+    if st.message:
+        lines.append(("⚠ " if st.error else "") + st.message)
+    elif not st.running and not st.results:
+        lines.append("Edit the task below or pick another, then Start search.")
+    return "\n\n".join(lines)
+
+
+def results_markdown(explorer, st) -> str:
+    """The ranked results as a table (the best RESULTS_SHOWN)."""
+    if not st.results:
+        return "*No results yet.*"
+    n_targets = len(st.task.targets) if st.task is not None else 0
+    rows = ["| rank | modules | types | reached | min manipulability | torque margin | dof | hash |",
+            "|---|---|---|---|---|---|---|---|"]
+    for k, rec in enumerate(st.results[:RESULTS_SHOWN], 1):
+        s = rec["score"]
+        try:
+            dof = explorer.result_metrics(rec)["dof"]
+        except Exception:  # noqa: BLE001 - a row without metrics is still a row
+            dof = "?"
+        rows.append(f"| {k} | {rec['modules']} | {describe_types(rec)} | {s['reached']}/{n_targets} | "
+                    f"{score_text(s['min_manipulability'])} | {score_text(s['torque_margin'], 3)} | {dof} | "
+                    f"{rec['hash']} |")
+    more = len(st.results) - RESULTS_SHOWN
+    if more > 0:
+        rows.append(f"\n... and {more} more in the list below (every record is in `{st.output}`)")
+    return "\n".join(rows)
+
+
+def result_label(k: int, rec: dict) -> str:
+    s = rec["score"]
+    mark = "reaches all" if s["feasible"] else f"reaches {s['reached']}"
+    return f"{k}: {rec['modules']} modules, {mark} ({rec['hash'][:8]})"
+
+
+class ExploreTab:
+    def __init__(self, panel: "ClientPanel", gui):
+        self.panel = panel
+        self.app = panel.app
+        ex = self.app.explorer
+        self._task_version = -1
+        self._results: tuple = ()
+        self.status_md = gui.add_markdown(HEAD)
+        names = ex.task_names()
+        self.task_dd = gui.add_dropdown("Task", tuple(names) or ("(none)",), initial_value=(names or ["(none)"])[0])
+        self.upload = gui.add_upload_button("Open task file", mime_type="application/json",
+                                            hint="A task file (format modular-designer/task; docs/exploration.md)")
+        self.modules_txt = gui.add_text("Modules", "", hint="type: most, or type: least-most; e.g. robmat: 3, tool: 0-1")
+        self.max_n = gui.add_number("Most modules", 3, min=1, max=8, step=1)
+        self.twists_dd = gui.add_dropdown("Twists", ("0", "all"), initial_value="0",
+                                          hint="0: connectors at twist 0 only (far fewer candidates); all: every twist")
+        self.floor_cb = gui.add_checkbox("Floor under the root", True)
+        self.targets_txt = gui.add_text("Targets", "", multiline=True,
+                                        hint="One per line: name x y z tolerance (metres, in the world frame)")
+        self.start_btn = gui.add_button("Start search", hint="Apply the fields above and search in the background")
+        self.stop_btn = gui.add_button("Stop search", color="red", visible=False)
+        self.progress = gui.add_progress_bar(0.0, visible=False, animated=True)
+        self.results_md = gui.add_markdown("")
+        self.result_dd = gui.add_dropdown("Result", (NO_RESULT,), initial_value=NO_RESULT)
+        self.pose_dd = gui.add_dropdown("Pose at target", (FIRST_REACHED,), initial_value=FIRST_REACHED)
+        self.open_btn = gui.add_button("Open result", hint="Make it the current design (Undo brings yours back)")
+        self.targets_cb = gui.add_checkbox("Show targets in the 3-D view", self.app.targets_shown)
+        on = panel._on
+        on(self.task_dd, self._choose_task, "on_update")
+        for h in (self.modules_txt, self.max_n, self.twists_dd, self.floor_cb, self.targets_txt, self.result_dd,
+                  self.pose_dd):
+            on(h, lambda: None, "on_update")  # read at Start / Open; acknowledged for harnesses
+        on(self.start_btn, self._start)
+        on(self.stop_btn, self._stop)
+        on(self.open_btn, self._open)
+        on(self.targets_cb, lambda: self.app.show_targets(self.targets_cb.value), "on_update")
+        upload, app, cid = self.upload, self.app, panel.client.client_id
+
+        async def record_upload(event) -> None:
+            if event.client is not None:
+                f = upload.value
+                app.events.submit(PageEvent("action", cid, run=lambda: self._upload(f)))
+
+        upload.on_upload(record_upload)
+        self.show()
+
+    # ----------------------------------------------------------- showing
+    def show(self) -> None:
+        """Bring the tab to the explorer's state (after any change)."""
+        ex = self.app.explorer
+        st = ex.state()
+        if st.task_version != self._task_version:
+            self._task_version = st.task_version
+            self._show_task(st)
+        running = st.running
+        self.start_btn.disabled = running
+        self.stop_btn.visible = running
+        self.progress.visible = running
+        if running:
+            frac = st.evaluated / st.todo if st.todo else 0.0
+            v = round(100.0 * frac, 1)
+            if abs(self.progress.value - v) > 1e-9:
+                self.progress.value = v
+        text = progress_markdown(st)
+        if self.status_md.content != text:
+            self.status_md.content = text
+        table = results_markdown(ex, st)
+        if self.results_md.content != table:
+            self.results_md.content = table
+        if st.results != self._results:
+            self._results = st.results
+            opts = tuple(result_label(k, r) for k, r in enumerate(st.results, 1)) or (NO_RESULT,)
+            keep = self.result_dd.value if self.result_dd.value in opts else opts[0]
+            self.result_dd.options = opts
+            if self.result_dd.value != keep:
+                self.result_dd.value = keep
+        if self.targets_cb.value != self.app.targets_shown:
+            self.targets_cb.value = self.app.targets_shown
+
+    def _show_task(self, st) -> None:
+        task = st.task
+        names = self.app.explorer.task_names()
+        stem = st.source[:-5] if st.source.endswith(".json") else st.source
+        opts = tuple(names) if stem in names else tuple(names) + (f"({st.source})",)
+        if tuple(self.task_dd.options) != opts:
+            self.task_dd.options = opts
+        want = stem if stem in names else f"({st.source})"
+        if self.task_dd.value != want:
+            self.task_dd.value = want
+        self.modules_txt.value = modules_text(task)
+        self.max_n.value = task.size
+        self.twists_dd.value = "0" if task.twists == 0 else "all"
+        self.floor_cb.value = task.floor is not None
+        pose = has_pose_targets(task)
+        self.targets_txt.value = targets_text(task)
+        self.targets_txt.disabled = pose
+        self.targets_txt.hint = ("This task has pose targets: the positions are shown; edit orientations in its file"
+                                 if pose else "One per line: name x y z tolerance (metres, in the world frame)")
+        opts = (FIRST_REACHED,) + tuple(task.target_names())
+        self.pose_dd.options = opts
+        self.pose_dd.value = FIRST_REACHED
+
+    # ----------------------------------------------------------- actions
+    def _choose_task(self) -> None:
+        name = self.task_dd.value
+        st = self.app.explorer.state()
+        if name in (f"({st.source})", st.source[:-5] if st.source.endswith(".json") else None):
+            return
+        if self.panel._run(lambda: self.app.explorer.load_example_task(name), f"task {name} loaded"):
+            return
+        self._task_version = -1  # refused: show the current task again
+        self.show()
+
+    def _upload(self, f) -> None:
+        if f is None:
+            self.panel.message("the upload arrived empty", error=True)
+            return
+        self.panel._run(lambda: self.app.explorer.load_task_bytes(f.content, f.name), f"task {f.name} loaded")
+
+    def _fields(self) -> dict:
+        st = self.app.explorer.state()
+        return dict(modules=self.modules_txt.value, max_modules=int(self.max_n.value), twists=self.twists_dd.value,
+                    floor=bool(self.floor_cb.value),
+                    targets=None if has_pose_targets(st.task) else self.targets_txt.value)
+
+    def _start(self) -> None:
+        ex = self.app.explorer
+
+        def start():
+            if ex.state().running:
+                raise DesignerError("a search is running already (Stop search first)")
+            ex.apply_edits(**self._fields())
+            ex.start()
+
+        self.panel._run(start, "search started; it runs in the background (the page stays usable)")
+
+    def _stop(self) -> None:
+        if not self.app.explorer.stop():
+            self.panel.message("no search is running", error=True)
+
+    def _open(self) -> None:
+        value = self.result_dd.value
+        if value == NO_RESULT:
+            self.panel.message("no result to open yet: start a search first", error=True)
+            return
+        rank = int(value.split(":", 1)[0])
+        target = None if self.pose_dd.value == FIRST_REACHED else self.pose_dd.value
+
+        def open_it():
+            design, note = self.app.explorer.result_design(rank, target)
+            rec = self.app.explorer.result(rank)
+            self.app.session.open_design(design, f"search result rank {rank}",
+                                         f"open search result rank {rank} ({rec['hash']})")
+            return note
+
+        notes: list[str] = []
+        if self.panel._run(lambda: notes.append(open_it())):
+            self.panel.message(f"opened search result rank {rank}{notes[0]} (Undo brings the old design back)")
