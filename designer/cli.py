@@ -356,11 +356,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="worker processes of the Explore tab's searches (default: one less than the cores, at least 1)")
     sp.add_argument("--scheduler", metavar="ADDRESS",
                     help="run the Explore tab's searches on this Dask scheduler (tcp://host:8786) instead")
-    __import__(f"{__package__}._cli_catalog", fromlist=["*"]).add_catalog_commands(sub)  # designer catalog ...
+    # The commands of other issues register themselves (each module holds its own).
+    from ._cli_catalog import add_catalog_commands
+    from ._cli_explore import register as explore_commands
     from ._cli_physics import register as physics_commands
 
-    physics_commands(add)
-    from ._cli_explore import register as explore_commands; explore_commands(sub, add)  # noqa: E702
+    add_catalog_commands(sub)  # designer catalog ...
+    physics_commands(add)  # designer check, export-mjcf
+    explore_commands(sub, add)  # designer same, canonical, enumerate, search
     return p
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
 
+
 def _vec(text: str) -> tuple[float, float, float]:
     v = tuple(float(x) for x in text.split(","))
     if len(v) != 3:

@@ -6,7 +6,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from designer.core import EditError, FileFormatError, aim_document, dumps, load, model_of, sample_workspace
+from designer.core import (
+    EditError,
+    FileFormatError,
+    aim_document,
+    dumps,
+    load,
+    model_of,
+    sample_workspace,
+)
 from designer.core._collision import collision_model_of, collisions
 from designer.core._environment import Environment, Obstacle, ObstacleRef
 from designer.examples import fig4_chain

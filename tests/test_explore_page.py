@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 from designer.app import _explorer
-from designer.app._explorer import edited_task, modules_text, parse_modules_text, parse_targets_text, targets_text
+from designer.app._explorer import (
+    edited_task,
+    modules_text,
+    parse_modules_text,
+    parse_targets_text,
+    targets_text,
+)
 from designer.core import FileFormatError, design_document, dumps, load, model_of
 from designer.core._canonical import canonical_hash
 from designer.explore import parse_task, rank_key

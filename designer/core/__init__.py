@@ -20,8 +20,17 @@ from ._catalog import (
     load_catalog_file,
     parse_module_type,
 )
+from ._collision import CollisionModel, Contact, collision_model_of, collisions
 from ._design import Connection, Design, JointRef, Layout, LinkRef, Module, PortRef
+from ._edits import CollisionError, attach_checked, connect_checked
 from ._enumerate import EnumeratedRobot, count_robots, enumerate_robots
+from ._environment import (
+    Environment,
+    Floor,
+    Obstacle,
+    ObstacleRef,
+    new_design_environment,
+)
 from ._errors import (
     CatalogError,
     DesignerError,
@@ -46,6 +55,7 @@ from ._kinematics import (
     model_of,
     solve_closure,
 )
+from ._meshes import MeshLibrary, default_mesh_library
 from ._mjcf import MjcfExport, MjcfExportError, export_mjcf
 from ._statics import (
     gravity_torques,
@@ -55,6 +65,7 @@ from ._statics import (
     worst_load,
 )
 from ._symmetry import Symmetry, symmetry_group
+from ._timor import convert_timor, import_timor, improv_catalog
 from ._tolerance import Tolerance, tol
 from ._urdf import CutConnection, UrdfExport, export_urdf
 from ._workspace import Workspace, sample_workspace, write_ply
@@ -72,4 +83,7 @@ __all__ = [
     "gravity_torques", "load_ratios", "statics_summary", "total_mass", "worst_load",
     "CanonicalForm", "SameResult", "canonical_design", "canonical_form", "canonical_hash", "same_robot",
     "EnumeratedRobot", "count_robots", "enumerate_robots", "Symmetry", "symmetry_group",
+    "CollisionModel", "Contact", "collision_model_of", "collisions", "CollisionError", "attach_checked",
+    "connect_checked", "Environment", "Floor", "Obstacle", "ObstacleRef", "new_design_environment",
+    "MeshLibrary", "default_mesh_library", "convert_timor", "import_timor", "improv_catalog",
 ]
