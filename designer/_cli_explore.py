@@ -66,13 +66,9 @@ def _twists(text: str) -> str:
 
 
 def _count(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
-    return n
+    from .cli import _positive_int
+
+    return _positive_int(text)
 
 
 def cmd_enumerate(a) -> int:

@@ -152,17 +152,17 @@ def cmd_fk(a) -> int:
     return 0
 
 
-def cmd_export_urdf(a) -> int:
-    from .core._urdf import export_urdf
-
+def _export_with_meshes(a, export):
+    """Run ``export(design, mesh_dir=... | mesh_filename=...)`` for ``a.file``
+    and write ``a.output``. Without --mesh-dir the meshes travel with the
+    file: each is copied beside it (meshes/) from where it lies in the
+    trusted folders. Returns the export's result."""
     d = _load(a.file, a.catalog)
     out = Path(a.output)
     copied: list[Path] = []
     if a.mesh_dir:
-        res = export_urdf(d, mesh_dir=a.mesh_dir)
+        res = export(d, mesh_dir=a.mesh_dir)
     else:
-        # A URDF that travels: its meshes are copied beside it (meshes/),
-        # each taken from where it lies in the trusted folders.
         import shutil
 
         library = _meshes(a.catalog)
@@ -176,7 +176,7 @@ def cmd_export_urdf(a) -> int:
                 raise DesignerError(f"{a.file}: {e} (pass --mesh-dir DIR to name the meshes' folder yourself)") from None
             return f"meshes/{name}"
 
-        res = export_urdf(d, mesh_filename=filename)
+        res = export(d, mesh_filename=filename)
         for name, src in sorted(chosen.items()):
             dst = folder / name
             dst.parent.mkdir(parents=True, exist_ok=True)
@@ -184,7 +184,14 @@ def cmd_export_urdf(a) -> int:
             copied.append(dst)
     out.write_text(res.xml)
     print(f"wrote {a.output}" + (f" and {len(copied)} meshes in {out.parent / 'meshes'}/" if copied else ""))
-    from .core._urdf import export_environment_urdf
+    return d, res
+
+
+def cmd_export_urdf(a) -> int:
+    from .core._urdf import export_environment_urdf, export_urdf
+
+    d, res = _export_with_meshes(a, export_urdf)
+    out = Path(a.output)
 
     env = export_environment_urdf(d)
     if env is not None:  # the floor and obstacles: a URDF of their own beside the robot's
@@ -200,35 +207,7 @@ def cmd_export_urdf(a) -> int:
 def cmd_export_mjcf(a) -> int:
     from .core._mjcf import export_mjcf
 
-    d = _load(a.file, a.catalog)
-    out = Path(a.output)
-    copied: list[Path] = []
-    if a.mesh_dir:
-        res = export_mjcf(d, mesh_dir=a.mesh_dir)
-    else:
-        # As export-urdf: the meshes are copied beside the XML (meshes/),
-        # each taken from where it lies in the trusted folders.
-        import shutil
-
-        library = _meshes(a.catalog)
-        folder = out.resolve().parent / "meshes"
-        chosen: dict[str, Path] = {}
-
-        def filename(name: str) -> str:
-            try:
-                chosen[name] = library.path(name)
-            except DesignerError as e:
-                raise DesignerError(f"{a.file}: {e} (pass --mesh-dir DIR to name the meshes' folder yourself)") from None
-            return f"meshes/{name}"
-
-        res = export_mjcf(d, mesh_filename=filename)
-        for name, src in sorted(chosen.items()):
-            dst = folder / name
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(src, dst)
-            copied.append(dst)
-    out.write_text(res.xml)
-    print(f"wrote {a.output}" + (f" and {len(copied)} meshes in {out.parent / 'meshes'}/" if copied else ""))
+    _d, res = _export_with_meshes(a, export_mjcf)
     for cut in res.cut_connections:
         print(f"note: {cut.describe().replace('; cut', '; kept as a weld equality')}", file=sys.stderr)
     for note in res.notes:
