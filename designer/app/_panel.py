@@ -208,6 +208,10 @@ class ClientPanel:
             self.worst_md = gui.add_markdown("")
         with tabs.add_tab("Surroundings", icon=viser.Icon.BOX):
             self.env_tab = EnvironmentTab(self, gui)
+        with tabs.add_tab("Pose", icon=viser.Icon.HAND_MOVE):
+            from ._posing_tab import PosingTab
+
+            self.posing_tab = PosingTab(self, gui)
         with tabs.add_tab("Explore", icon=viser.Icon.SEARCH):
             self.explore_tab = ExploreTab(self, gui)
         with tabs.add_tab("Files", icon=viser.Icon.FILES):
@@ -513,6 +517,7 @@ class ClientPanel:
                 self._sync_sliders(d)
                 self._show_selection()
             self._set_slider_values(d, None if structure else only_axes)
+            self.posing_tab.show(structure=structure)
 
     def _sync_sliders(self, d) -> None:
         """One folder of sliders per module with joint axes; only modules whose

@@ -501,6 +501,102 @@ class DesignerPage:
         self.choose("Pose at target", target or "(the first it reaches)")
         return self.press("Open result", expect_refusal=expect_refusal)
 
+    # ----------------------------------------------------------- posing
+    # The Pose tab: a handle on an end-effector (``/posing/tool_handle``, this
+    # page's own), dragged to solve IK live; the workspace as a point cloud
+    # (``/posing/workspace``, this page's own).
+    def tool_options(self) -> tuple[str, ...]:
+        """The end-effectors the Pose tab offers ("L8 (m4 end)", ...)."""
+        return tuple(self.client.gui_by_label("End-effector", type="dropdown").props.get("options", ()))
+
+    def choose_tool(self, link_label: str) -> None:
+        """Choose end-effector ``link_label`` ("L8", or the full option)."""
+        offered = self.tool_options()
+        option = next((o for o in offered if o == link_label or o.split(" ", 1)[0] == link_label), None)
+        if option is None:
+            raise LookupError(f"the page offers no end-effector {link_label!r} (offered: {_some(offered)})")
+        self.choose("End-effector", option)
+
+    def _set_checkbox(self, label: str, value: bool) -> None:
+        el = self.client.gui_by_label(label, type="checkbox")
+        if bool(el.value) != bool(value):
+            self._do(lambda: self.client.set_gui_value(el, bool(value)), f"setting {label!r} to {value}")
+
+    def show_tool_handle(self, show: bool = True) -> None:
+        self._set_checkbox("Show the tool handle", show)
+
+    def set_position_only(self, on: bool) -> None:
+        self._set_checkbox("Position only", on)
+
+    def position_only(self) -> bool:
+        return bool(self.client.gui_by_label("Position only", type="checkbox").value)
+
+    def tool_handle_pose(self) -> np.ndarray | None:
+        """The tool handle's world pose as the page shows it (None: no handle)."""
+        name = "/posing/tool_handle"
+        return self.client.world_transform(name) if self.client.has_scene_node(name) else None
+
+    def tool_status(self) -> dict[str, Any]:
+        """What the Pose tab says about the tool: ``reached``, ``distance_mm``,
+        ``angle_deg`` (None in position-only mode), ``position_only``, ``text``."""
+        from ..app._posing_tab import parse_tool_status
+
+        return parse_tool_status(self._md_starting("**Tool**") or "")
+
+    def drag_tool(self, link_label: str, T_world_targets, *, position_only: bool | None = None) -> dict[str, Any]:
+        """Drag end-effector ``link_label``'s handle through one 4x4 world pose
+        or a list of them (one drag: start, an update per pose, end) and
+        return what the page then says (:meth:`tool_status`)."""
+        from viser import transforms as vtf
+
+        Ts = np.asarray(T_world_targets, dtype=float)
+        Ts = Ts[None] if Ts.ndim == 2 else Ts
+        self.choose_tool(link_label)
+        if position_only is not None:
+            self.set_position_only(position_only)
+        self.show_tool_handle(True)
+        name = "/posing/tool_handle"
+        self.client.wait_for(lambda: self.client.has_scene_node(name), timeout=self.timeout,
+                             message="the tool handle")
+        targets = [(vtf.SO3.from_matrix(T[:3, :3]).wxyz, T[:3, 3]) for T in Ts]
+        n = self._acks()
+        self._do(lambda: self.client.drag_transform_controls(name, targets), f"dragging the tool {link_label}")
+        # Start, one update per pose and the end are each acknowledged.
+        self.client.wait_for(lambda: self._acks() >= n + len(targets) + 2, timeout=self.timeout,
+                             message="the server to acknowledge the whole drag")
+        self.harness.settle(self)
+        return self.tool_status()
+
+    def sample_workspace(self, samples: int | None = None, *, timeout: float = 120.0) -> dict[str, Any]:
+        """Press "Sample the workspace" (with ``samples`` samples) and wait
+        for the result; returns :meth:`workspace`."""
+        if samples is not None:
+            el = self.client.gui_by_label("Workspace samples", type="number")
+            if float(el.value) != float(samples):
+                self._do(lambda: self.client.set_gui_value(el, int(samples)), f"workspace samples {samples}")
+        self.press("Sample the workspace")
+        self.client.wait_for(lambda: " points from " in (self._md_starting("**Workspace**") or "")
+                             or "could not" in (self._md_starting("**Workspace**") or ""),
+                             timeout=timeout, message="the workspace to be sampled")
+        self.harness.settle(self)
+        return self.workspace()
+
+    def workspace(self) -> dict[str, Any]:
+        """The workspace view: its summary (``text``, ``points``, ``samples``,
+        ``colliding``, ``volume_cm3``) and the point cloud the page draws
+        (``cloud_points`` (n, 3) and ``cloud_colors`` (n, 3), or None)."""
+        from ..app._posing_tab import parse_workspace_summary
+
+        out = parse_workspace_summary(self._md_starting("**Workspace**") or "")
+        name = "/posing/workspace"
+        if self.client.has_scene_node(name):
+            props = self.client.scene_node(name).props
+            out["cloud_points"] = np.asarray(props["points"], dtype=float).reshape(-1, 3)
+            out["cloud_colors"] = np.asarray(props["colors"], dtype=int).reshape(-1, 3)
+        else:
+            out["cloud_points"] = out["cloud_colors"] = None
+        return out
+
 
 def _marks_reached(page: "DesignerPage", mark: int, epoch: int):
     return lambda: page._counters()[2] >= mark and page._shared_epoch() >= epoch
