@@ -316,3 +316,20 @@ def test_drag_in_a_closed_chain_keeps_the_loop_closed():
         chords = [c for c in model.chords if not c.rigid]
         assert np.linalg.norm(model.closure_residual(model.fk(d.q_vector()), chords)) < 1e-6
         assert np.linalg.norm(design_pose(h, label)[:3, 3] - target[:3, 3]) < 1e-5
+
+
+def test_the_page_does_not_wait_for_a_sampling_under_way():
+    """A sampling runs on a thread of its own: edits made meanwhile are shown at once (their views are not
+    queued behind it), and a harness action returns without waiting for the sampling."""
+    with DesignerHarness(fig4_chain(3)) as h:
+        page = h.page()
+        page.choose("Workspace samples", 50000)
+        page.client.click_button("Sample the workspace")
+        page.client.wait_for(lambda: re.search(r"sampling [1-9]\d* / 50000", page.workspace()["text"]),
+                             timeout=60, message="the sampling to be under way")
+        page.move_slider("J3_q1", 25.0)
+        assert page.slider_degrees("J3_q1") == pytest.approx(25.0)
+        page.set_floor("at a height", -0.5)  # an edit of the surroundings: views follow at once
+        assert "sampling" in page.workspace()["text"]  # ... while the sampling still runs
+        page.client.wait_for(lambda: " points from " in page.workspace()["text"], timeout=120,
+                             message="the sampling to finish")

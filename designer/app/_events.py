@@ -59,6 +59,7 @@ class EventWorker:
         self._background: set[Any] = set()
         self._jobs = 0  # computations running off the worker (run_off_worker)
         self._job_pool = None
+        self._long_pool = None
         self._busy = False
         self._stopped = False
         self.handled = 0
@@ -109,19 +110,31 @@ class EventWorker:
         return (not self._queue and not self._busy and not self._jobs
                 and (not timers or all(k in self._background for k in self._timers)))
 
-    def run_off_worker(self, compute: Callable[[], Any], then: Callable[[Any], Any]) -> None:
+    def run_off_worker(self, compute: Callable[[], Any], then: Callable[[Any], Any], *, long: bool = False) -> None:
         """Run ``compute()`` on a separate thread, without any lock, then
         ``then(result)`` back on the worker (in order with the events). For
         views that take a while (metrics, the graph picture), so that an edit
-        is shown at once and they follow a moment later."""
+        is shown at once and they follow a moment later.
+
+        ``long`` jobs (a workspace sampling: seconds, on a user's request, with
+        progress of their own) run on a thread of their own, so the views of
+        the edits made meanwhile are not held up behind them, and
+        :meth:`wait_idle` does not wait for them (their result, once queued,
+        it does)."""
         from concurrent.futures import ThreadPoolExecutor
 
         with self._cond:
             if self._stopped:
                 return
-            if self._job_pool is None:
-                self._job_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="designer-views")
-            self._jobs += 1
+            if long:
+                if self._long_pool is None:
+                    self._long_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="designer-long")
+                pool = self._long_pool
+            else:
+                if self._job_pool is None:
+                    self._job_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="designer-views")
+                pool = self._job_pool
+                self._jobs += 1
 
         def job():
             # Let the edit's own messages go out first: viser serialises and
@@ -133,11 +146,12 @@ class EventWorker:
             except Exception as e:  # noqa: BLE001 - handed on
                 result = e
             self.submit(PageEvent("task", -1, run=lambda: then(result), acknowledge=False))
-            with self._cond:
-                self._jobs -= 1
-                self._cond.notify_all()
+            if not long:
+                with self._cond:
+                    self._jobs -= 1
+                    self._cond.notify_all()
 
-        self._job_pool.submit(job)
+        pool.submit(job)
 
     def idle(self) -> bool:
         with self._cond:

@@ -488,7 +488,7 @@ class PosingTab:
             manip = position_manipulability(model, link, ws.q_samples, axes)
             return ws, manip
 
-        self.app.events.run_off_worker(compute, lambda result: self._show_workspace(gen, d, ref, result))
+        self.app.events.run_off_worker(compute, lambda result: self._show_workspace(gen, d, ref, result), long=True)
 
     def _show_progress(self, gen: int, label: str, done: int, total: int) -> None:
         if gen == self._ws_gen and self._ws_running and self.app.panel(self.panel.client.client_id) is self.panel:
