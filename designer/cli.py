@@ -106,7 +106,9 @@ def cmd_metrics(a) -> int:
 def cmd_validate(a) -> int:
     d = _load(a.file, a.catalog)
     try:  # the page would refuse a design whose meshes it cannot read
-        _meshes(a.catalog).check_types([d.catalog[t] for t in sorted({m.type for m in d.modules})])
+        library = _meshes(a.catalog)
+        library.check_types([d.catalog[t] for t in sorted({m.type for m in d.modules})])
+        library.check_environment(d.environment)
     except DesignerError as e:
         raise DesignerError(f"{a.file}: {e}") from None
     m = metrics(d, pattern_budget=0)
@@ -154,14 +156,15 @@ def cmd_fk(a) -> int:
 
 def _export_with_meshes(a, export):
     """Run ``export(design, mesh_dir=... | mesh_filename=...)`` for ``a.file``
-    and write ``a.output``. Without --mesh-dir the meshes travel with the
-    file: each is copied beside it (meshes/) from where it lies in the
-    trusted folders. Returns the export's result."""
+    (it returns the result, whose ``xml`` goes to ``a.output``, and other
+    files to write beside it by name) and write them. Without --mesh-dir the
+    meshes travel with the files: each is copied beside them (meshes/) from
+    where it lies in the trusted folders. Returns the design and the result."""
     d = _load(a.file, a.catalog)
     out = Path(a.output)
     copied: list[Path] = []
     if a.mesh_dir:
-        res = export(d, mesh_dir=a.mesh_dir)
+        res, extra = export(d, mesh_dir=a.mesh_dir)
     else:
         import shutil
 
@@ -176,7 +179,7 @@ def _export_with_meshes(a, export):
                 raise DesignerError(f"{a.file}: {e} (pass --mesh-dir DIR to name the meshes' folder yourself)") from None
             return f"meshes/{name}"
 
-        res = export(d, mesh_filename=filename)
+        res, extra = export(d, mesh_filename=filename)
         for name, src in sorted(chosen.items()):
             dst = folder / name
             dst.parent.mkdir(parents=True, exist_ok=True)
@@ -184,21 +187,28 @@ def _export_with_meshes(a, export):
             copied.append(dst)
     out.write_text(res.xml)
     print(f"wrote {a.output}" + (f" and {len(copied)} meshes in {out.parent / 'meshes'}/" if copied else ""))
+    for name, (text, what) in extra.items():
+        (out.parent / name).write_text(text)
+        print(f"wrote {out.parent / name} ({what})")
     return d, res
 
 
 def cmd_export_urdf(a) -> int:
     from .core._urdf import export_environment_urdf, export_urdf
 
-    d, res = _export_with_meshes(a, export_urdf)
-    out = Path(a.output)
+    env_notes: list[str] = []
 
-    env = export_environment_urdf(d)
-    if env is not None:  # the floor and obstacles: a URDF of their own beside the robot's
-        (out.parent / "environment.urdf").write_text(env[0])
-        print(f"wrote {out.parent / 'environment.urdf'} (the floor and obstacles)")
-        for n in env[1]:
-            print(f"note: {n}", file=sys.stderr)
+    def export(d, **mesh):
+        res = export_urdf(d, **mesh)
+        env = export_environment_urdf(d, **mesh)  # the floor and obstacles: a URDF of their own
+        if env is None:
+            return res, {}
+        env_notes.extend(env[1])
+        return res, {"environment.urdf": (env[0], "the floor and obstacles")}
+
+    _d, res = _export_with_meshes(a, export)
+    for n in env_notes:
+        print(f"note: {n}", file=sys.stderr)
     for cut in res.cut_connections:
         print(f"note: {cut}", file=sys.stderr)
     return 0
@@ -207,7 +217,7 @@ def cmd_export_urdf(a) -> int:
 def cmd_export_mjcf(a) -> int:
     from .core._mjcf import export_mjcf
 
-    _d, res = _export_with_meshes(a, export_mjcf)
+    _d, res = _export_with_meshes(a, lambda d, **mesh: (export_mjcf(d, **mesh), {}))
     for cut in res.cut_connections:
         print(f"note: {cut.describe().replace('; cut', '; kept as a weld equality')}", file=sys.stderr)
     for note in res.notes:

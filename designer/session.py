@@ -315,7 +315,15 @@ class Session:
         what = "remove the floor" if z is None else ("floor under the root module" if z == "auto" else f"floor at {z} m")
         return self.apply(lambda d: d.set_floor(z), what, kind="environment")
 
+    def _check_obstacle_shape(self, name: str, shape) -> None:
+        if getattr(shape, "type", None) == "mesh":
+            try:
+                self.meshes.load(shape.file)
+            except CatalogError as e:
+                raise EditError(f"obstacle {name!r}: {e}") from None
+
     def add_obstacle(self, obstacle) -> Design:
+        self._check_obstacle_shape(obstacle.name, obstacle.shape)
         return self.apply(lambda d: d.add_obstacle(obstacle), f"add obstacle {obstacle.name}", kind="environment")
 
     def move_obstacle(self, name: str, T_world, *, origin: object = None) -> Design:
@@ -325,6 +333,7 @@ class Session:
                           origin=origin, axes=(f"obstacle:{name}",))
 
     def reshape_obstacle(self, name: str, shape) -> Design:
+        self._check_obstacle_shape(name, shape)
         return self.apply(lambda d: d.replace_obstacle(name, shape=shape), f"resize obstacle {name}", kind="environment",
                           axes=(f"obstacle-shape:{name}",))
 
@@ -341,6 +350,7 @@ class Session:
         own = [t for t in design.catalog.types() if self.catalog.get(t.name) is not t]
         try:
             self.meshes.check_types(own)
+            self.meshes.check_environment(design.environment)
         except CatalogError as e:
             raise FileFormatError(f"{source}: {e}; nothing was opened") from None
 

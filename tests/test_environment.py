@@ -158,3 +158,72 @@ def test_the_urdf_export_writes_the_surroundings_beside_the_robot(tmp_path):
     assert set(env.link_map) == {"world", "floor", "obstacle_wall"}
     assert np.allclose(env.get_transform("obstacle_wall", "world"), wall.matrix, atol=1e-9)
     assert env.get_transform("floor", "world")[2, 3] == pytest.approx(-0.025 - 0.005)
+
+
+def mesh_obstacle(name, file, at):
+    T = np.eye(4)
+    T[:3, 3] = at
+    return Obstacle.model_validate({"name": name, "shape": {"type": "mesh", "file": file}, "T_world": T.tolist()})
+
+
+def test_a_mesh_obstacle_collides_as_its_convex_hull_and_is_refused_outside_the_trusted_folders(tmp_path):
+    import trimesh
+
+    from designer.core._meshes import default_mesh_library
+    from designer.session import Session
+
+    # A platform's mesh centred on m1's end prism: that link collides with it; far off, nothing does.
+    base = fig4_chain(1)
+    at = model_of(base).fk(base.q_vector())[1][:3, 3]
+    d = base.add_obstacle(mesh_obstacle("fixture", "platform.stl", at))
+    found = collisions(d)
+    assert found and {c.b for c in found} == {ObstacleRef("fixture")}
+    assert model_of(d).links[1] in {c.a for c in found}
+    hull = trimesh.load(ROOT / "static_meshes" / "platform.stl").convex_hull
+    assert hull.contains([[0.0, 0.0, 0.0]]).all()  # (the link's origin is inside the hull, independently)
+    assert collisions(d.replace_obstacle("fixture", T_world=mesh_obstacle("f", "platform.stl", (1, 0, 0)).T_world)) == []
+    # In files: round trip; a name outside the trusted folders is refused at parse, a missing one on opening.
+    doc = aim_document(d)
+    assert load(dumps(doc)) == d
+    for bad, words in ((("../secret.stl"), ["'..'"]), ("/etc/passwd", ["absolute"])):
+        data = json.loads(dumps(doc))
+        data["design"]["environment"]["obstacles"][0]["shape"]["file"] = bad
+        with pytest.raises(FileFormatError) as e:
+            load(json.dumps(data))
+        assert "environment.obstacles.0.shape" in str(e.value) and any(w in str(e.value) for w in words), str(e.value)
+    data = json.loads(dumps(doc))
+    data["design"]["environment"]["obstacles"][0]["shape"]["file"] = "nowhere.stl"
+    s = Session(fig4_chain(2), meshes=default_mesh_library())
+    before = s.design
+    with pytest.raises(FileFormatError) as e:
+        s.load_bytes(json.dumps(data).encode(), "f.json")
+    assert "obstacle 'fixture'" in str(e.value) and "not in the designer's trusted mesh folders" in str(e.value)
+    assert s.design is before
+    with pytest.raises(EditError, match="obstacle 'x'"):
+        s.add_obstacle(mesh_obstacle("x", "nowhere.stl", (1, 0, 0)))
+    assert s.design is before
+
+
+def test_a_mesh_obstacle_travels_to_mujoco_and_urdf_with_its_file(tmp_path):
+    import mujoco
+    import yourdfpy
+
+    from designer.cli import main
+
+    d = fig4_chain(1).set_floor("auto").add_obstacle(mesh_obstacle("fixture", "platform.stl", (0.3, 0.0, 0.05)))
+    src = tmp_path / "d.json"
+    src.write_text(dumps(aim_document(d)))
+    assert main(["export-mjcf", str(src), "-o", str(tmp_path / "mj" / "robot.xml")]) == 0
+    assert (tmp_path / "mj" / "meshes" / "platform.stl").is_file()
+    m = mujoco.MjModel.from_xml_path(str(tmp_path / "mj" / "robot.xml"))
+    data = mujoco.MjData(m)
+    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "obstacle_fixture")
+    assert g >= 0 and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH
+    mujoco.mj_forward(m, data)
+    hull = __import__("trimesh").load(ROOT / "static_meshes" / "platform.stl").convex_hull
+    # MuJoCo recentres a mesh at its centre of mass: compare the geom's world centre with the hull's.
+    assert np.allclose(data.geom_xpos[g], np.add(hull.center_mass, (0.3, 0.0, 0.05)), atol=1e-4)
+    assert main(["export-urdf", str(src), "-o", str(tmp_path / "ur" / "robot.urdf")]) == 0
+    env = yourdfpy.URDF.load(str(tmp_path / "ur" / "environment.urdf"))
+    assert "obstacle_fixture" in env.link_map and (tmp_path / "ur" / "meshes" / "platform.stl").is_file()
+    assert np.allclose(env.get_transform("obstacle_fixture", "world")[:3, 3], (0.3, 0.0, 0.05))

@@ -61,3 +61,25 @@ def test_a_second_page_sees_the_obstacles_but_keeps_its_own_handle():
         assert b.client.has_scene_node(f"/environment/obstacle/{name}")
         assert a.client.has_scene_node(f"/environment_handles/{name}")
         assert not b.client.has_scene_node(f"/environment_handles/{name}")
+
+
+def test_a_mesh_obstacle_from_the_trusted_folders_is_added_drawn_and_checked():
+    with DesignerHarness(fig4_chain(1)) as h:
+        page = h.page()
+        assert not page.client.gui_is_shown("Mesh file")
+        page.choose("New obstacle's shape", "mesh")
+        offered = page.client.gui_by_label("Mesh file").props["options"]
+        assert page.client.gui_is_shown("Mesh file") and "platform.stl" in offered and "robmat_base.stl" in offered
+        assert not any(o.startswith(("/", "..")) for o in offered)
+        name = page.add_obstacle("mesh", "platform.stl")
+        ob = h.session.design.env.obstacle(name)
+        assert name == "mesh1" and ob.shape.file == "platform.stl"
+        node = page.client.scene_node(f"/environment/obstacle/{name}")
+        assert np.asarray(node.props["vertices"]).reshape(-1, 3).shape == (8, 3)  # drawn as its hull (a box)
+        assert text(page, "**Collisions**") == "**Collisions**: none"  # set down beside the robot
+        T = np.eye(4)
+        T[:3, 3] = (0.12, 0.0, 0.06)
+        page.drag_obstacle(name, [T])
+        assert f"obstacle '{name}'" in text(page, "**Collisions**")
+        page.press("Undo")
+        assert text(page, "**Collisions**") == "**Collisions**: none"

@@ -15,6 +15,7 @@ import numpy as np
 import viser
 import viser.transforms as vtf
 
+from ..core import DesignerError
 from ..core._environment import Obstacle
 from ._events import PageEvent
 
@@ -22,7 +23,7 @@ if TYPE_CHECKING:
     from ._panel import ClientPanel
 
 FLOOR_CHOICES = ("none", "under the root module", "at a height")
-SHAPES = ("box", "cylinder", "sphere")
+SHAPES = ("box", "cylinder", "sphere", "mesh")
 DEFAULT_SIZE = {"box": {"size": (0.1, 0.1, 0.1)}, "cylinder": {"radius": 0.04, "length": 0.2},
                 "sphere": {"radius": 0.05}}
 HANDLE_PREFIX = "/environment_handles"
@@ -38,6 +39,9 @@ class EnvironmentTab:
         self.floor_dd = gui.add_dropdown("Floor", FLOOR_CHOICES, initial_value=FLOOR_CHOICES[0])
         self.floor_z = gui.add_number("Floor height (m)", 0.0, step=0.005, visible=False)
         self.shape_dd = gui.add_dropdown("New obstacle's shape", SHAPES, initial_value="box")
+        meshes = tuple(self.app.meshes.names()) or ("(no meshes)",)
+        self.mesh_dd = gui.add_dropdown("Mesh file", meshes, initial_value=meshes[0], visible=False,
+                                        hint="A mesh in the designer's trusted folders; the checks use its convex hull")
         self.add_btn = gui.add_button("Add obstacle", hint="Add one beside the robot (then move it with the handle)")
         self.obstacle_dd = gui.add_dropdown("Obstacle", ("(none)",), initial_value="(none)")
         self.size_v3 = gui.add_vector3("Box size (m)", (0.1, 0.1, 0.1), min=(0.001,) * 3, step=0.005, visible=False)
@@ -47,7 +51,8 @@ class EnvironmentTab:
         on = panel._on
         on(self.floor_dd, self._floor_changed, "on_update")
         on(self.floor_z, self._floor_changed, "on_update")
-        on(self.shape_dd, lambda: None, "on_update")
+        on(self.shape_dd, self._shape_changed, "on_update")
+        on(self.mesh_dd, lambda: None, "on_update")
         on(self.add_btn, self._add)
         on(self.obstacle_dd, self._select_from_dropdown, "on_update")
         for h in (self.size_v3, self.radius_n, self.length_n):
@@ -165,10 +170,22 @@ class EnvironmentTab:
             k += 1
         return f"{base}{k}"
 
+    def _shape_changed(self) -> None:
+        self.mesh_dd.visible = self.shape_dd.value == "mesh"
+
     def _add(self) -> None:
         d = self.app.session.design
         kind = self.shape_dd.value
-        shape = {"type": kind, **DEFAULT_SIZE[kind]}
+        if kind == "mesh":
+            file = self.mesh_dd.value
+            try:
+                data = self.app.meshes.load(file)
+            except DesignerError as e:
+                self.panel.message(f"no mesh obstacle: {e}", error=True)
+                return
+            shape = {"type": "mesh", "file": file}
+        else:
+            shape = {"type": kind, **DEFAULT_SIZE[kind]}
         # Beside the robot: just past its farthest link origin along +x, standing on the floor.
         if d.modules:
             from ..core import model_of
@@ -181,8 +198,11 @@ class EnvironmentTab:
 
         fl = d.env.floor
         z0 = None if fl is None else (fl.z if fl.z != "auto" else floor_height(d, self.app.meshes))
-        half = (shape.get("size", (0, 0, 2 * shape.get("radius", 0.05)))[2] / 2 if kind == "box" else
-                shape.get("length", 2 * shape["radius"]) / 2 if kind == "cylinder" else shape["radius"])
+        if kind == "mesh":  # its lowest point on the floor
+            half = -float(data.vertices[:, 2].min())
+        else:
+            half = (shape.get("size", (0, 0, 2 * shape.get("radius", 0.05)))[2] / 2 if kind == "box" else
+                    shape.get("length", 2 * shape["radius"]) / 2 if kind == "cylinder" else shape["radius"])
         z = (z0 if z0 is not None else 0.0) + half
         T = np.eye(4)
         T[:3, 3] = (x, 0.0, z)

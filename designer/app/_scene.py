@@ -40,13 +40,25 @@ ROOT = "/design"
 MESHES = "/design_meshes"
 
 
-def shape_mesh(shape):
-    """A triangle mesh of a collision shape in its own frame (for drawing)."""
+def shape_mesh(shape, meshes=None):
+    """A triangle mesh of a collision shape in its own frame (for drawing);
+    a mesh shape is its file's convex hull, read from ``meshes``."""
     import trimesh
 
-    from ..core._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+    from ..core._shapes import (
+        BoxShape,
+        CapsuleShape,
+        CylinderShape,
+        MeshShape,
+        SphereShape,
+    )
 
-    if isinstance(shape, BoxShape):
+    if isinstance(shape, MeshShape):
+        if meshes is None:
+            raise TypeError("a mesh shape needs the mesh library")
+        data = meshes.load(shape.file)
+        m = trimesh.Trimesh(data.vertices, data.faces, process=False).convex_hull
+    elif isinstance(shape, BoxShape):
         m = trimesh.creation.box(extents=shape.size)
     elif isinstance(shape, SphereShape):
         m = trimesh.creation.icosphere(subdivisions=2, radius=shape.radius)
@@ -309,7 +321,12 @@ class SceneView:
             have = self._env.get(key)
             M = np.array(T)
             if have is None:
-                v, f = shape_mesh(shape)
+                try:
+                    v, f = shape_mesh(shape, self.meshes)
+                except CatalogError as e:  # a mesh that went missing since the design was opened
+                    if self.on_warning is not None:
+                        self.on_warning(f"{key.replace('/', ' ')} cannot be drawn: {e}")
+                    continue
                 floor = key == "floor"
                 h = scene.add_mesh_simple(f"/environment/{key}", v, f,
                                           color=FLOOR_COLOR if floor else OBSTACLE_COLOR,

@@ -239,7 +239,7 @@ class CollisionModel:
                 self._floor_body = len(self.bodies)
                 self.bodies.append(ObstacleRef(FLOOR))
         for ob in env.obstacles:
-            geom = _geometry(fcl, ob.shape)
+            geom = _convex_hull(fcl, meshes, ob.shape.file) if ob.shape.type == "mesh" else _geometry(fcl, ob.shape)
             T = ob.matrix
             self._owner[id(geom)] = len(objects)
             objects.append(fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3])))

@@ -14,8 +14,10 @@ file, and of an AIM file's ``design`` section)::
 ``"z": "auto"`` is the plane through the bottom of the first root module
 (its root link's collision shapes at the root's base pose), so the robot
 stands on it; new designs get one, files without an environment have none.
-Obstacles are collision shapes (box, sphere, cylinder, capsule) with a pose
-in the world. Every physical check treats them like links: a link that
+Obstacles are collision shapes (box, sphere, cylinder, capsule, or a mesh
+file's convex hull: ``{"type": "mesh", "file": "fixture.stl"}``, a file
+inside the designer's trusted mesh folders, checked when the design is
+opened, like a module type's meshes) with a pose in the world. Every physical check treats them like links: a link that
 reaches into the floor or an obstacle deeper than ``tol.contact`` collides
 (a root module resting on the floor touches it, within that tolerance).
 """
@@ -30,7 +32,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from . import _se3
-from ._shapes import Matrix4, Shape
+from ._shapes import LinkShape, Matrix4
 
 _IDENTITY: Matrix4 = tuple(tuple(float(x) for x in r) for r in np.eye(4))
 OBSTACLE_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
@@ -56,7 +58,7 @@ class Floor(_Frozen):
 
 class Obstacle(_Frozen):
     name: str = Field(description="Unique in the design; letters, digits, '_', '.', '-'.")
-    shape: Shape
+    shape: LinkShape
     T_world: Matrix4 = Field(default=_IDENTITY, description="Pose of the shape's frame in the world.")
 
     @field_validator("name")
@@ -100,6 +102,11 @@ class Environment(_Frozen):
     @property
     def empty(self) -> bool:
         return self.floor is None and not self.obstacles
+
+    @property
+    def mesh_files(self) -> tuple[tuple[str, str], ...]:
+        """(obstacle name, mesh file) of the obstacles that are meshes."""
+        return tuple((o.name, o.shape.file) for o in self.obstacles if o.shape.type == "mesh")
 
 
 @dataclass(frozen=True, order=True)

@@ -125,6 +125,28 @@ class MeshLibrary:
                         raise CatalogError(f"module type {t.name!r}, link {link.name!r}: {e}") from None
 
 
+    def check_environment(self, env) -> None:
+        """Load every mesh the obstacles of ``env`` (an Environment or None)
+        name; the first that fails raises CatalogError naming the obstacle."""
+        for name, mesh in (env.mesh_files if env is not None else ()):
+            try:
+                self.load(mesh)
+            except CatalogError as e:
+                raise CatalogError(f"obstacle {name!r}: {e}") from None
+
+    def names(self, suffixes: tuple[str, ...] = (".stl", ".obj", ".ply", ".glb", ".off")) -> list[str]:
+        """The mesh files in the trusted folders (names as a design gives
+        them: relative to their folder), sorted; at most 500."""
+        out: set[str] = set()
+        for folder in self.folders:
+            if not folder.is_dir():
+                continue
+            for p in sorted(folder.rglob("*")):
+                if p.suffix.lower() in suffixes and p.is_file() and len(out) < 500:
+                    out.add(p.relative_to(folder).as_posix())
+        return sorted(out)
+
+
 # Module sets shipped with the designer (designer/catalogs/<set>/catalog.json),
 # whose mesh names are relative to their own folder: trusted like static_meshes/.
 BUILTIN_SET_DIRS: tuple[Path, ...] = (Path(__file__).resolve().parents[1] / "catalogs" / "improv",)

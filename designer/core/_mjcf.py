@@ -135,9 +135,11 @@ def _shape_geom(shape) -> tuple[str, list[float]]:
     raise TypeError(f"unknown collision shape {shape!r}")
 
 
-def environment_geoms(design: Design, notes: list[str] | None = None) -> list[str]:
+def environment_geoms(design: Design, notes: list[str] | None = None, assets: dict[str, str] | None = None) -> list[str]:
     """The design's floor (a plane) and obstacles (static geoms of the world
-    body, translucent), so a simulated robot meets the same surroundings."""
+    body, translucent), so a simulated robot meets the same surroundings.
+    A mesh obstacle is a mesh geom (MuJoCo collides its convex hull, as our
+    checks do); its file is added to ``assets``."""
     from ._collision import floor_height
 
     env = design.env
@@ -148,8 +150,13 @@ def environment_geoms(design: Design, notes: list[str] | None = None) -> list[st
             out.append(f'    <geom name="floor" type="plane" size="0 0 0.05" pos="0 0 {_num(float(z))}" '
                        'rgba="0.8 0.8 0.8 1"/>')
     for ob in env.obstacles:
+        name = quoteattr("obstacle_" + ob.name)
+        if ob.shape.type == "mesh":
+            asset = _asset_name(ob.shape.file, assets if assets is not None else {})
+            out.append(f'    <geom name={name} type="mesh" mesh="{asset}"{_pose_attrs(ob.matrix)} rgba="0.9 0.5 0.2 0.4"/>')
+            continue
         kind, size = _shape_geom(ob.shape)
-        out.append(f'    <geom name={quoteattr("obstacle_" + ob.name)} type="{kind}" size="{_vec(size)}"'
+        out.append(f'    <geom name={name} type="{kind}" size="{_vec(size)}"'
                    f'{_pose_attrs(ob.matrix)} rgba="0.9 0.5 0.2 0.4"/>')
     if out and notes is not None:
         notes.append(f"the environment is exported as static world geoms ({len(out)}: "
@@ -308,6 +315,7 @@ def export_mjcf(
                      f"{PLACEHOLDER_INERTIA:g} kg m^2")
     if not np.all(np.isnan(velocities)):
         notes.append("joint velocity limits are not represented (MuJoCo joints have none)")
+    env_xml = environment_geoms(design, notes, assets)  # before the assets are written: it may add meshes
 
     out = ['<?xml version="1.0"?>',
            _comment(f"Exported by Modular Designer: {model.n_links} bodies, {model.n_axes} joints, "
@@ -321,7 +329,7 @@ def export_mjcf(
             out.append(f"    <mesh name={quoteattr(name)} file={quoteattr(file_of(mesh))}/>")
         out.append("  </asset>")
     out.append("  <worldbody>")
-    out += environment_geoms(design, notes)
+    out += env_xml
     out += body_xml
     out.append("  </worldbody>")
     if excludes:

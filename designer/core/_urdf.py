@@ -401,12 +401,16 @@ def mesh_filename_handler(mesh_dir: str | os.PathLike):
     return handler
 
 
-def export_environment_urdf(design: Design, robot_name: str = "environment") -> tuple[str, list[str]] | None:
+def export_environment_urdf(design: Design, robot_name: str = "environment", *,
+                            mesh_dir: str | os.PathLike | None = "static_meshes",
+                            mesh_filename: Callable[[str], str] | None = None) -> tuple[str, list[str]] | None:
     """The design's floor and obstacles as a URDF of fixed links (``environment.urdf``
     beside the robot's), or None without an environment; with notes on what
-    URDF cannot say (a capsule becomes the cylinder around it)."""
+    URDF cannot say (a capsule becomes the cylinder around it). A mesh
+    obstacle's file is named as the robot's meshes are (``mesh_dir`` or
+    ``mesh_filename``)."""
     from ._collision import floor_height
-    from ._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+    from ._shapes import BoxShape, CapsuleShape, CylinderShape, MeshShape, SphereShape
 
     env = design.env
     if env.empty:
@@ -424,6 +428,9 @@ def export_environment_urdf(design: Design, robot_name: str = "environment") -> 
             return f'<cylinder radius="{_vec([shape.radius])}" length="{_vec([shape.length])}"/>'
         if isinstance(shape, CapsuleShape):
             return f'<cylinder radius="{_vec([shape.radius])}" length="{_vec([shape.length + 2 * shape.radius])}"/>'
+        if isinstance(shape, MeshShape):
+            name = mesh_filename(shape.file) if mesh_filename is not None else _mesh_filename(shape.file, mesh_dir, None)
+            return f'<mesh filename={quoteattr(name)}/>'
         raise TypeError(f"unknown shape {shape!r}")
 
     def add(name: str, shape, T: np.ndarray, rgba: str) -> None:
@@ -445,6 +452,9 @@ def export_environment_urdf(design: Design, robot_name: str = "environment") -> 
     for ob in env.obstacles:
         if isinstance(ob.shape, CapsuleShape):
             notes.append(f"obstacle {ob.name!r} is a capsule, which URDF cannot describe: written as the cylinder around it")
+        if isinstance(ob.shape, MeshShape):
+            notes.append(f"obstacle {ob.name!r} is written as its mesh; the designer's checks (and MuJoCo) use the "
+                         "mesh's convex hull")
         add(f"obstacle_{ob.name}", ob.shape, ob.matrix, "0.9 0.5 0.2 0.4")
     xml = "\n".join(['<?xml version="1.0"?>', _comment("The robot's surroundings, exported by Modular Designer."),
                      f'<robot name="{robot_name}">', *links, *joints, "</robot>", ""])

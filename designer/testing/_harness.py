@@ -392,9 +392,13 @@ class DesignerPage:
                 self._do(lambda: self.client.set_gui_value(el, float(z), force=True), f"floor height {z}")
         self.choose("Floor", where)
 
-    def add_obstacle(self, shape: str = "box") -> str:
-        """Add an obstacle of ``shape`` beside the robot; returns its name (the one the page selects)."""
+    def add_obstacle(self, shape: str = "box", mesh_file: str | None = None) -> str:
+        """Add an obstacle of ``shape`` ("box", "cylinder", "sphere", or "mesh" with
+        ``mesh_file`` from the trusted folders) beside the robot; returns its
+        name (the one the page selects)."""
         self.choose("New obstacle's shape", shape)
+        if mesh_file is not None:
+            self.choose("Mesh file", mesh_file)
         self.press("Add obstacle")
         return str(self.client.gui_by_label("Obstacle", type="dropdown").value)
 
