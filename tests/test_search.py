@@ -163,26 +163,47 @@ def test_example_task_finds_a_three_module_arm_that_reaches_every_target_by_desi
 
 
 def test_the_local_cluster_admits_only_this_process():
-    """A Dask scheduler runs any function a client sends: the local cluster listens on loopback only and
-    talks mutual TLS with a certificate made for it, so another local user cannot connect."""
+    """A Dask scheduler runs any function a client sends: the local cluster listens on loopback only, every
+    one of its ports (scheduler, worker, nanny) wants a client certificate made for this cluster, and its
+    HTTP servers (dashboard, worker pages: no authentication) serve nothing."""
+    import socket
+    import ssl
+    import urllib.error
+    import urllib.request
+
     from dask.distributed import Client
+    from distributed.security import Security
 
     from designer.explore._search import _Cluster
 
     cluster = _Cluster(1, None)
     try:
         address = cluster.cluster.scheduler_address
-        assert address.startswith("tls://127.0.0.1:")
         assert cluster.client.submit(sum, [1, 2]).result(timeout=30) == 3
+        info = cluster.client.scheduler_info()
+        ports = [address, *info["workers"], *(w["nanny"] for w in info["workers"].values())]
+        assert len(ports) == 3
+        for a in ports:
+            assert a.startswith("tls://127.0.0.1:"), a
+            host, port = a[len("tls://"):].rsplit(":", 1)
+            ctx = ssl.create_default_context()
+            ctx.check_hostname, ctx.verify_mode = False, ssl.CERT_NONE  # no client certificate
+            # Refused: a TLS alert or the connection closed (a server that took us would answer or wait,
+            # and the read would time out instead).
+            with pytest.raises((ssl.SSLError, ConnectionError)):
+                with socket.create_connection((host, int(port)), 5) as raw, ctx.wrap_socket(raw) as t:
+                    t.settimeout(5)
+                    t.sendall(b"x" * 16)
+                    if not t.recv(16):
+                        raise ConnectionError("closed")
+        with pytest.raises(OSError):
+            Client(address, timeout="3s", security=Security.temporary())  # a certificate of its own making
         dash = cluster.cluster.dashboard_link
         assert dash.startswith("http://127.0.0.1:") and ":8787/" not in dash
-        from distributed.security import Security
-
-        with pytest.raises(Exception):
-            Client(address, timeout="3s")  # no certificate
-        with pytest.raises(Exception):
-            Client(address, timeout="3s", security=Security.temporary())  # a certificate of its own making
-        with pytest.raises(Exception):
-            Client(address.replace("tls://", "tcp://"), timeout="3s")  # plain TCP
+        base = dash.rsplit("/", 1)[0]
+        for path in ("/json/identity.json", "/info/main/workers.html", "/status"):
+            with pytest.raises(urllib.error.HTTPError) as e:
+                urllib.request.urlopen(base + path, timeout=5)
+            assert e.value.code == 404, path
     finally:
         cluster.close()

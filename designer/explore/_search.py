@@ -151,12 +151,17 @@ class _Cluster:
             try:
                 # Loopback only, and mutual TLS with a certificate made for this cluster: a Dask
                 # scheduler runs whatever a client sends it, so no other local user may connect.
-                # (dashboard_address=None does not turn the dashboard off, dask/distributed#8136:
-                # it gets a random loopback port instead of 8787 on every address.)
+                # The HTTP servers (dashboard, worker pages: plain HTTP, no authentication) serve
+                # nothing; dashboard_address=None alone does not turn them off (dask/distributed#8136),
+                # so they also get a random loopback port instead of 8787.
+                import dask
+
                 security = Security.temporary()
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                            protocol="tls://", security=security,
-                                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=env)
+                with dask.config.set({"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}):
+                    self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                                protocol="tls://", security=security, dashboard_address="127.0.0.1:0",
+                                                scheduler_kwargs={"dashboard": False}, silence_logs=logging.ERROR,
+                                                env=env)
                 self.client = Client(self.cluster, security=security)
             finally:
                 if main:
