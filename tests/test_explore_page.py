@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 from designer.app import _explorer
+from designer.app._explore_tab import label_hash
 from designer.app._explorer import (
     edited_task,
-    modules_text,
     parse_modules_text,
     parse_targets_text,
     targets_text,
+    task_fields,
 )
 from designer.core import FileFormatError, design_document, dumps, load, model_of
 from designer.core._canonical import canonical_hash
@@ -31,9 +32,17 @@ TWO_TARGETS = "a 0.1 0.0 0.25 0.005\nb 0 0.12 0.2"
 # ------------------------------------------------------------ the task fields
 def test_fields_show_the_task_and_read_back_to_it():
     task = parse_task(REACH_THREE, "reach_three")
-    again = edited_task(task, modules=modules_text(task), max_modules=task.size, twists="0", floor=True,
-                        targets=targets_text(task))
-    assert again == task.model_copy(update={"max_modules": task.size})
+    assert edited_task(task, **task_fields(task)) is task  # untouched fields: the task itself, not a copy
+    # a file's targets survive the page to the last digit, with names that look like numbers or exponents
+    fine = dict(REACH_THREE, targets=[{"name": "e", "position": [0.123456, -1.23456789012e-3, 0.2]},
+                                      {"name": "E2", "position": [1.23456, 0.0, 0.25], "tolerance": 0.0012345},
+                                      {"name": "t_3.b-c", "position": [0.1, 0.2, 0.3]}])
+    task = parse_task(fine, "fine")
+    text = targets_text(task)
+    assert parse_targets_text(text) == [dict(t, tolerance=t.get("tolerance", 0.005)) for t in fine["targets"]]
+    # one field edited: only that field changes
+    more = edited_task(task, **dict(task_fields(task), max_modules=2))
+    assert more.max_modules == 2 and more.targets == task.targets and more.modules == task.modules
     assert parse_modules_text("robmat: 3, tool: 0-1") == {"robmat": 3, "tool": {"min": 0, "max": 1}}
     assert parse_targets_text("0.1 0 0.2\nfar 0.3, 0.1, 0.2 0.01\n\n") == [
         {"position": [0.1, 0.0, 0.2]}, {"name": "far", "position": [0.3, 0.1, 0.2], "tolerance": 0.01}]
@@ -46,6 +55,7 @@ def test_fields_show_the_task_and_read_back_to_it():
     ("targets", "a 0.1 0.2", ["Targets", "line 1", "got 2 numbers"]),
     ("targets", "a 0.1 0.2 0.3\nb 0.1 x 0.3", ["line 2", "x y z"]),
     ("targets", "", ["at least one"]),
+    ("targets", "1 0.1 0.2 0.3 0.004", ["line 1", "got 5 numbers"]),
 ])
 def test_bad_fields_name_the_field_and_the_line(field, text, words):
     fn = parse_modules_text if field == "modules" else parse_targets_text
@@ -53,6 +63,14 @@ def test_bad_fields_name_the_field_and_the_line(field, text, words):
         fn(text)
     for w in words:
         assert w in str(e.value)
+
+
+@pytest.mark.parametrize("name", ["tool tip", "a/b", "1st", "x,y", ""])
+def test_a_task_file_with_a_target_name_the_page_cannot_show_is_refused_naming_it(name):
+    bad = dict(REACH_THREE, targets=[{"name": name, "position": [0.1, 0.0, 0.2]}])
+    with pytest.raises(FileFormatError) as e:
+        parse_task(bad, "bad.json")
+    assert "bad.json" in str(e.value) and "targets.0.name" in str(e.value)
 
 
 # ------------------------------------------------------------ the page
@@ -126,6 +144,7 @@ def test_a_search_ranks_results_and_one_opens_as_the_design_undoably():
         page.start_search(timeout=180)
         status = page.explore_status()
         assert "edited in the page" in status and "Done: 37 candidates evaluated" in status
+        h.settle()
         assert other.explore_status() == status  # every page shows the search
         rows = page.search_results()
         assert [r["rank"] for r in rows] == [str(k) for k in range(1, len(rows) + 1)] and len(rows) == 10
@@ -138,8 +157,12 @@ def test_a_search_ranks_results_and_one_opens_as_the_design_undoably():
         assert manip == sorted(manip, reverse=True)
         assert all(r["modules"] == "2" and r["types"] == "2 robmat" and r["dof"] == "6" for r in rows)
 
+        records = page.download_results()  # every record of the search, as the file on the server
+        assert len(records) == 37 and {r["hash"] for r in records} >= {r["hash"] for r in rows}
+        assert f"`{st.output}`" in page.client.markdown_contents()[-1] or any(
+            st.output in md for md in page.client.markdown_contents())
         page.open_result(1, "b")
-        assert "opened search result rank 1 at target b" in page.status()
+        assert f"opened search result {rows[0]['hash'][:8]} (rank 1) at target b" in page.status()
         d = h.app.session.design
         assert canonical_hash(d) == rows[0]["hash"]
         rec = st.results[0]
@@ -162,7 +185,25 @@ def test_the_page_stays_usable_while_a_search_runs_and_stop_keeps_what_was_found
         page = h.page()
         page.start_search(wait=False)  # reach_three: 1657 candidates, about a minute
         page.client.wait_for(lambda: "reach every target so far" in page.explore_status(), timeout=120)
+        assert "(reach_three.json)" in page.explore_status()  # untouched fields: the file's task, as it is
         assert page.client.gui_by_label("Start search").props["disabled"]
+        # a result chosen while the ranks still move is the one that opens
+        ex = h.app.explorer
+        page.client.wait_for(lambda: len(ex.state().results) >= 8, timeout=120)
+        h.settle()
+        label = page.client.gui_by_label("Result", type="dropdown").props["options"][4]
+        page.choose("Result", label)
+        chosen = next(r["hash"] for r in ex.state().results if r["hash"].startswith(label_hash(label)))
+        page.client.wait_for(lambda: ex.rank_of(chosen) != 5, timeout=120)  # better records came: its rank moved
+        h.settle()
+        assert label_hash(page.client.gui_value("Result")) == chosen[:8]
+        page.press("Open result")
+        assert canonical_hash(h.app.session.design) == chosen and chosen[:8] in page.status()
+        page.press("Undo")
+        msg = page._do(lambda: page.client.set_gui_value(page.client.gui_by_label("Task", type="dropdown"),
+                                                         "(elsewhere.json)", force=True),
+                       "choosing another task", expect_refusal=True)
+        assert "stop it before changing the task" in msg or "no task named" in msg
         # a page whose button was not disabled yet (a race) is refused by the server
         msg = page._do(lambda: page.client.click_button("Start search", force=True), "start", expect_refusal=True)
         assert "a search is running already" in msg
@@ -211,3 +252,52 @@ def test_metrics_name_the_example_a_design_is_the_same_robot_as():
         page.click_port(*page.free_port_markers()[0])
         page.attach("robmat", 1)  # one more module: another robot
         assert page.metrics()["same_robot_as"] == "none of the examples or search results"
+
+
+def _blocked_listing(monkeypatch):
+    """Make the search's listing wait until it is told to stop (a long enumeration, deterministic)."""
+    from designer.explore import _search
+
+    def listing(task, catalog, *, max_candidates=None, should_stop=None):
+        while not should_stop():
+            import time
+
+            time.sleep(0.01)
+        raise _search.SearchStopped
+
+    monkeypatch.setattr(_search, "candidates", listing)
+
+
+def test_stop_while_listing_says_nothing_was_evaluated(monkeypatch):
+    _blocked_listing(monkeypatch)
+    with DesignerHarness() as h:
+        page = h.page()
+        page.start_search(wait=False)
+        page.client.wait_for(lambda: "Listing the candidates" in page.explore_status(), timeout=30)
+        page.stop_search()
+        status = page.wait_search(30)
+        assert "Stopped while listing the candidates; nothing was evaluated." in status
+        assert page.search_results() == [] and not h.app.explorer.state().running
+
+
+def test_the_designer_stopping_during_a_search_ends_it_and_removes_its_folder(monkeypatch):
+    _blocked_listing(monkeypatch)
+    with DesignerHarness() as h:
+        page = h.page()
+        page.start_search(wait=False)
+        page.client.wait_for(lambda: "Listing the candidates" in page.explore_status(), timeout=30)
+        folder = Path(h.app.explorer.state().output).parent
+        thread = h.app.explorer._thread
+        assert folder.is_dir()
+    assert not thread.is_alive() and not folder.exists()
+
+
+def test_a_page_is_told_when_another_page_replaces_the_task_it_was_editing():
+    with DesignerHarness() as h:
+        page, other = h.page(), h.page()
+        page.edit_task(modules="robmat: 2")
+        other.upload_task("mine.json", json.dumps(dict(REACH_THREE, title="mine")).encode())
+        h.settle()
+        assert "changed on another page" in page.status()
+        assert page.task_fields()["modules"] == "robmat: 3"  # the fields show the task now
+        assert "changed on another page" not in other.status()

@@ -13,6 +13,8 @@ methods. The state lives in the app's Explorer (``_explorer.py``).
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..core import DesignerError
@@ -40,6 +42,8 @@ def progress_markdown(st) -> str:
     task = st.task
     title = (task.title or "untitled task") if task is not None else "no task"
     lines = [f"{HEAD}: {title}, {st.source}" if st.source == EDITED else f"{HEAD}: {title} ({st.source})"]
+    if task is not None and task.notes:
+        lines.append(f"*{task.notes.strip()}*")
     if st.running:
         if st.phase == "enumerating":
             lines.append("Listing the candidates (every robot the task's modules make)...")
@@ -73,7 +77,10 @@ def results_markdown(explorer, st) -> str:
                     f"{rec['hash']} |")
     more = len(st.results) - RESULTS_SHOWN
     if more > 0:
-        rows.append(f"\n... and {more} more in the list below (every record is in `{st.output}`)")
+        rows.append(f"\n... and {more} more in the list below.")
+    if st.output:
+        rows.append(f"\nEvery record of this search is in `{st.output}` on the server (Download results "
+                    "below); the next search replaces this list.")
     return "\n".join(rows)
 
 
@@ -83,12 +90,24 @@ def result_label(k: int, rec: dict) -> str:
     return f"{k}: {rec['modules']} modules, {mark} ({rec['hash'][:8]})"
 
 
+_LABEL_HASH = re.compile(r"\(([0-9a-f]{8})\)$")
+
+
+def label_hash(label: str) -> str | None:
+    """The (short) canonical hash a result label ends with: results are
+    identified by it, not by their rank, which moves while a search runs."""
+    m = _LABEL_HASH.search(label)
+    return m.group(1) if m else None
+
+
 class ExploreTab:
     def __init__(self, panel: "ClientPanel", gui):
         self.panel = panel
         self.app = panel.app
         ex = self.app.explorer
         self._task_version = -1
+        self._acting = False  # this page changed the task (its fields are not someone else's to warn about)
+        self._shown: dict = {}  # the fields as last written from the task
         self._results: tuple = ()
         self.status_md = gui.add_markdown(HEAD)
         names = ex.task_names()
@@ -109,6 +128,8 @@ class ExploreTab:
         self.result_dd = gui.add_dropdown("Result", (NO_RESULT,), initial_value=NO_RESULT)
         self.pose_dd = gui.add_dropdown("Pose at target", (FIRST_REACHED,), initial_value=FIRST_REACHED)
         self.open_btn = gui.add_button("Open result", hint="Make it the current design (Undo brings yours back)")
+        self.download_btn = gui.add_button("Download results (JSON lines)", visible=False,
+                                           hint="Every record of the last search: hash, design, scores, joint values")
         self.targets_cb = gui.add_checkbox("Show targets in the 3-D view", self.app.targets_shown)
         on = panel._on
         on(self.task_dd, self._choose_task, "on_update")
@@ -118,6 +139,7 @@ class ExploreTab:
         on(self.start_btn, self._start)
         on(self.stop_btn, self._stop)
         on(self.open_btn, self._open)
+        on(self.download_btn, self._download)
         on(self.targets_cb, lambda: self.app.show_targets(self.targets_cb.value), "on_update")
         upload, app, cid = self.upload, self.app, panel.client.client_id
 
@@ -135,8 +157,12 @@ class ExploreTab:
         ex = self.app.explorer
         st = ex.state()
         if st.task_version != self._task_version:
+            if self._task_version >= 0 and not self._acting and self._fields_edited():
+                self.panel.message("the task was changed on another page: the fields show it now (your edits "
+                                   "to them were replaced)", warning=True)
             self._task_version = st.task_version
             self._show_task(st)
+        self._acting = False
         running = st.running
         self.start_btn.disabled = running
         self.stop_btn.visible = running
@@ -155,10 +181,14 @@ class ExploreTab:
         if st.results != self._results:
             self._results = st.results
             opts = tuple(result_label(k, r) for k, r in enumerate(st.results, 1)) or (NO_RESULT,)
-            keep = self.result_dd.value if self.result_dd.value in opts else opts[0]
+            chosen = label_hash(self.result_dd.value)  # keep the user's robot chosen as its rank moves
+            keep = next((o for o in opts if chosen is not None and label_hash(o) == chosen), opts[0])
             self.result_dd.options = opts
             if self.result_dd.value != keep:
                 self.result_dd.value = keep
+        has_file = bool(st.output) and not st.running and bool(st.results)
+        if self.download_btn.visible != has_file:
+            self.download_btn.visible = has_file
         if self.targets_cb.value != self.app.targets_shown:
             self.targets_cb.value = self.app.targets_shown
 
@@ -184,6 +214,16 @@ class ExploreTab:
         opts = (FIRST_REACHED,) + tuple(task.target_names())
         self.pose_dd.options = opts
         self.pose_dd.value = FIRST_REACHED
+        self._shown = self._read_fields(task)
+
+    def _read_fields(self, task) -> dict:
+        return dict(modules=self.modules_txt.value, max_modules=int(self.max_n.value), twists=self.twists_dd.value,
+                    floor=bool(self.floor_cb.value), targets=None if has_pose_targets(task) else self.targets_txt.value)
+
+    def _fields_edited(self) -> bool:
+        """Whether the user typed into the fields since they were last shown."""
+        task = self.app.explorer.state().task
+        return bool(self._shown) and task is not None and self._read_fields(task) != self._shown
 
     # ----------------------------------------------------------- actions
     def _choose_task(self) -> None:
@@ -191,6 +231,7 @@ class ExploreTab:
         st = self.app.explorer.state()
         if name in (f"({st.source})", st.source[:-5] if st.source.endswith(".json") else None):
             return
+        self._acting = True
         if self.panel._run(lambda: self.app.explorer.load_example_task(name), f"task {name} loaded"):
             return
         self._task_version = -1  # refused: show the current task again
@@ -200,24 +241,25 @@ class ExploreTab:
         if f is None:
             self.panel.message("the upload arrived empty", error=True)
             return
+        self._acting = True
         self.panel._run(lambda: self.app.explorer.load_task_bytes(f.content, f.name), f"task {f.name} loaded")
-
-    def _fields(self) -> dict:
-        st = self.app.explorer.state()
-        return dict(modules=self.modules_txt.value, max_modules=int(self.max_n.value), twists=self.twists_dd.value,
-                    floor=bool(self.floor_cb.value),
-                    targets=None if has_pose_targets(st.task) else self.targets_txt.value)
 
     def _start(self) -> None:
         ex = self.app.explorer
+        replaced: list[bool] = []
 
         def start():
-            if ex.state().running:
+            st = ex.state()
+            if st.running:
                 raise DesignerError("a search is running already (Stop search first)")
-            ex.apply_edits(**self._fields())
+            self._acting = True
+            ex.apply_edits(**self._read_fields(st.task))
+            replaced.append(bool(ex.state().results))
             ex.start()
 
-        self.panel._run(start, "search started; it runs in the background (the page stays usable)")
+        if self.panel._run(start):
+            self.panel.message("search started; it runs in the background (the page stays usable)"
+                               + ("; the previous results were replaced" if replaced and replaced[0] else ""))
 
     def _stop(self) -> None:
         if not self.app.explorer.stop():
@@ -228,16 +270,30 @@ class ExploreTab:
         if value == NO_RESULT:
             self.panel.message("no result to open yet: start a search first", error=True)
             return
-        rank = int(value.split(":", 1)[0])
+        short = label_hash(value)
         target = None if self.pose_dd.value == FIRST_REACHED else self.pose_dd.value
+        ex = self.app.explorer
 
         def open_it():
-            design, note = self.app.explorer.result_design(rank, target)
-            rec = self.app.explorer.result(rank)
-            self.app.session.open_design(design, f"search result rank {rank}",
-                                         f"open search result rank {rank} ({rec['hash']})")
-            return note
+            if short is None:
+                raise DesignerError(f"{value!r} is not one of the results listed")
+            rec = ex.result(short)  # by hash, from one snapshot: the ranks move while a search runs
+            design, note = ex.result_design(rec, target)
+            rank = ex.rank_of(rec["hash"])
+            self.app.session.open_design(design, f"search result {rec['hash'][:8]}",
+                                         f"open search result {rec['hash'][:8]} (rank {rank})")
+            return f"opened search result {rec['hash'][:8]} (rank {rank}){note} (Undo brings the old design back)"
 
-        notes: list[str] = []
-        if self.panel._run(lambda: notes.append(open_it())):
-            self.panel.message(f"opened search result rank {rank}{notes[0]} (Undo brings the old design back)")
+        done: list[str] = []
+        if self.panel._run(lambda: done.append(open_it())):
+            self.panel.message(done[0])
+
+    def _download(self) -> None:
+        st = self.app.explorer.state()
+
+        def content() -> str:
+            if not st.output or not Path(st.output).is_file():
+                raise DesignerError("no search results to download yet: start a search first")
+            return Path(st.output).read_text(encoding="utf-8")
+
+        self.panel._download(Path(st.output or "results.jsonl").name, content)

@@ -63,8 +63,13 @@ class ExploreState:
     output: str | None  # the JSON-lines file of the last search
 
 
-def _sig(x: float) -> str:
-    return f"{x:.4g}"
+def _num(x: float) -> str:
+    """A number for a field: 12 significant digits, so a file's targets
+    survive the round trip through the page (0.123456 stays 0.123456)."""
+    return f"{x:.12g}"
+
+
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 
 
 # ------------------------------------------------------------ task fields
@@ -80,7 +85,7 @@ def targets_text(task) -> str:
     lines = []
     for name, t in zip(task.target_names(), task.targets):
         x, y, z = (float(c) for c in t.point)
-        lines.append(f"{name} {_sig(x)} {_sig(y)} {_sig(z)} {_sig(t.tolerance)}")
+        lines.append(f"{name} {_num(x)} {_num(y)} {_num(z)} {_num(t.tolerance)}")
     return "\n".join(lines)
 
 
@@ -115,7 +120,7 @@ def parse_targets_text(text: str) -> list[dict]:
         if not words:
             continue
         name = None
-        if not re.fullmatch(r"[-+0-9.eE]+", words[0]):
+        if not _NUMBER.fullmatch(words[0]):
             name, words = words[0], words[1:]
         try:
             nums = [float(w) for w in words]
@@ -136,22 +141,43 @@ def parse_targets_text(text: str) -> list[dict]:
     return out
 
 
+def task_fields(task) -> dict:
+    """The page's fields for ``task`` (what ``edited_task`` reads back)."""
+    return dict(modules=modules_text(task), max_modules=task.size, twists="0" if task.twists == 0 else "all",
+                floor=task.floor is not None, targets=None if has_pose_targets(task) else targets_text(task))
+
+
 def edited_task(task, *, modules: str, max_modules: int, twists: str, floor: bool, targets: str | None):
     """``task`` with the page's fields applied (``targets`` None: keep the
-    task's own, e.g. pose targets the fields cannot show). Raises
-    FileFormatError naming the field."""
+    task's own, e.g. pose targets the fields cannot show). Only the fields
+    that differ from what ``task`` shows are applied, so an untouched task
+    is returned as it is (same targets to the last digit, same source).
+    Raises FileFormatError naming the field."""
     from ..explore import parse_task
 
+    shown = task_fields(task)
     data = task.model_dump(mode="json", exclude_none=True)
-    data["modules"] = parse_modules_text(modules)
-    data["max_modules"] = int(max_modules)
-    data["twists"] = 0 if twists == "0" else "all"
-    if floor:
-        data["floor"] = data.get("floor") or {"z": "auto"}
-    else:
-        data.pop("floor", None)
-    if targets is not None:
+    changed = False
+    if modules.strip() != shown["modules"]:
+        data["modules"] = parse_modules_text(modules)
+        changed = True
+    if int(max_modules) != shown["max_modules"]:
+        data["max_modules"] = int(max_modules)
+        changed = True
+    if twists != shown["twists"]:
+        data["twists"] = 0 if twists == "0" else "all"
+        changed = True
+    if bool(floor) != shown["floor"]:
+        if floor:
+            data["floor"] = {"z": "auto"}
+        else:
+            data.pop("floor", None)
+        changed = True
+    if targets is not None and targets.strip() != (shown["targets"] or ""):
         data["targets"] = parse_targets_text(targets)
+        changed = True
+    if not changed:
+        return task
     if data.get("root_types"):
         data["root_types"] = [t for t in data["root_types"] if t in data["modules"]] or None
         if data["root_types"] is None:
@@ -278,7 +304,12 @@ class Explorer:
 
     def close(self) -> None:
         self._stop.set()
-        self.wait(30)
+        if not self.wait(30):  # the search thread still writes there: leave the folder rather than race it
+            import logging
+
+            logging.getLogger(__name__).warning("the search did not stop in 30 s; its folder %s is left",
+                                                self._folder)
+            return
         if self._folder is not None:
             shutil.rmtree(self._folder, ignore_errors=True)
 
@@ -304,7 +335,11 @@ class Explorer:
                          progress=False, top_dir=out.with_name(out.stem + "_top"), source=source,
                          on_progress=self._progress, should_stop=self._stop.is_set, max_candidates=MAX_CANDIDATES)
             feasible = sum(1 for r in res.records if r["score"]["feasible"])
-            if res.interrupted:
+            if res.interrupted and not res.candidates:
+                msg = "Stopped while listing the candidates; nothing was evaluated."
+            elif res.interrupted and not res.evaluated:
+                msg = f"Stopped before any of the {res.candidates:,} candidates was evaluated."
+            elif res.interrupted:
                 msg = (f"Stopped after {res.evaluated:,} of {res.candidates:,} candidates; the results so far "
                        "are listed.")
             else:
@@ -339,17 +374,28 @@ class Explorer:
             return ExploreState(task=self._task, source=self._source, task_version=self._task_version,
                                 **self._state)
 
-    def result(self, rank: int) -> dict:
+    def result(self, hash_: str) -> dict:
+        """The listed result whose canonical hash is (or starts with)
+        ``hash_``, from one snapshot; refused when it is no longer listed."""
         results = self.state().results
-        if not 1 <= rank <= len(results):
-            raise DesignerError(f"no search result of rank {rank} (there are {len(results)})")
-        return results[rank - 1]
+        found = [r for r in results if r["hash"].startswith(hash_)] if hash_ else []
+        if len(found) != 1:
+            if not found:
+                raise DesignerError(f"result {hash_} is no longer listed (a new search started, or the task "
+                                    "changed): choose one of the results shown")
+            raise DesignerError(f"{len(found)} results have a hash starting {hash_}: give more of it")
+        return found[0]
 
-    def result_design(self, rank: int, target: str | None = None) -> tuple[Design, str]:
-        """The design of result ``rank`` at the joint values that reach
+    def rank_of(self, hash_: str) -> int | None:
+        for k, r in enumerate(self.state().results, 1):
+            if r["hash"] == hash_:
+                return k
+        return None
+
+    def result_design(self, rec: dict, target: str | None = None) -> tuple[Design, str]:
+        """The design of the result ``rec`` at the joint values that reach
         ``target`` (default: the first target it reaches), and a note."""
-        rec = self.result(rank)
-        d = parse_design_document(rec["design"], f"search result rank {rank}", self._catalog())
+        d = parse_design_document(rec["design"], f"search result {rec['hash']}", self._catalog())
         reached = [t for t in rec["targets"] if t["reached"]]
         pick = next((t for t in reached if t["target"] == target), None) if target else None
         note = ""

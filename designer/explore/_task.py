@@ -56,7 +56,9 @@ def _rigid(v):
 
 
 class Target(_Strict):
-    name: str | None = Field(default=None, max_length=64, description="A name for reports (default t1, t2, ...).")
+    name: str | None = Field(default=None, pattern=r"^[A-Za-z_][A-Za-z0-9_.-]{0,63}$",
+                             description="A name for reports and the 3-D view (default t1, t2, ...): a letter or _ "
+                                         "first, then letters, digits, _ . -; at most 64.")
     position: Vec3 | None = Field(default=None, description="World position the end-effector's link origin must reach (m).")
     pose: Matrix4 | None = Field(default=None, description="World pose T_world_link the end-effector must reach.")
     tolerance: float = Field(default=0.005, gt=0, le=1, description="Largest position error that counts as reached (m).")

@@ -21,6 +21,7 @@ metrics, messages. Example::
 
 from __future__ import annotations
 
+import json
 import re
 import tempfile
 from dataclasses import dataclass
@@ -471,7 +472,7 @@ class DesignerPage:
 
     def wait_search(self, timeout: float = 300.0) -> str:
         """Wait until the page says the search ended; returns the status."""
-        ended = re.compile(r"^(⚠ )?(Done:|Stopped after|The search could not run|The search failed)", re.M)
+        ended = re.compile(r"^(⚠ )?(Done:|Stopped |The search could not run|The search failed)", re.M)
         self.client.wait_for(lambda: ended.search(self.explore_status()) is not None, timeout=timeout,
                              message="the search to end")
         self.harness.settle(self)
@@ -485,6 +486,11 @@ class DesignerPage:
 
     def stop_search(self) -> None:
         self.press("Stop search")
+
+    def download_results(self) -> list[dict]:
+        """Press 'Download results (JSON lines)'; the records, one per line."""
+        return [json.loads(line) for line in self.download("Download results (JSON lines)").decode().splitlines()
+                if line.strip()]
 
     def search_results(self) -> list[dict[str, str]]:
         """The ranked results table as rows (rank, modules, types, reached, ...)."""
