@@ -13,6 +13,7 @@ order the server received them, with the session lock held.
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -142,6 +143,24 @@ def collisions_markdown(design: Design, contacts, unchecked: tuple[str, ...] = (
     if len(contacts) > COLLISIONS_SHOWN:
         lines.append(f"- ... and {len(contacts) - COLLISIONS_SHOWN} more")
     return "\n".join(lines)
+
+
+def _write_value(h, value: float, *, force: bool = False) -> None:
+    """Set a slider's value from the server and send it to its page, as
+    ``h.value = value`` does in viser 1.1.1 but without calling the handle's
+    update callbacks: ours are coroutines that ignore the server's own writes,
+    and viser schedules each on its event loop (a thread hop per slider per
+    page per move, which under load cost more than the move itself).
+    ``force`` sends the value even when the server believes the page shows it."""
+    from viser._messages import GuiUpdateMessage
+
+    impl = h._impl
+    value = type(impl.value)(value)
+    if impl.value == value and not force:
+        return
+    impl.gui_api._websock_interface.queue_message(GuiUpdateMessage(impl.uuid, {"value": value}))
+    impl.value = value
+    impl.update_timestamp = time.time()
 
 
 class ClientPanel:
@@ -494,8 +513,9 @@ class ClientPanel:
 
     # ------------------------------------------------------------ refresh
     def refresh(self, *, structure: bool, only_axes: set[str] | None = None) -> None:
-        """Show the session's current design in this panel."""
-        with self._lock:
+        """Show the session's current design in this panel (its messages
+        grouped: one wake-up of viser's sender per page, not one per value)."""
+        with self._lock, self.client.atomic():
             s = self.app.session
             d = s.design
             self.undo_btn.disabled = not s.can_undo()
@@ -609,7 +629,7 @@ class ClientPanel:
                 continue
             v = float(q[i])
             if abs(h.value - v) > 1e-6 and not pending(cid, key):
-                h.value = v
+                _write_value(h, v)
 
     def show_derived(self, metrics_text: str, graph: str) -> None:
         with self._lock:
@@ -678,14 +698,9 @@ class ClientPanel:
             if h is None or name is None or self.app.events.pending(self.client.client_id, key):
                 return
             v = float(np.degrees(d.q_vector()[d.layout.axis_names.index(name)]))
-            if abs(h.value - v) > 1e-6:
-                h.value = v
-            else:  # viser skips writes of an unchanged value: send the message itself
-                from viser._messages import GuiUpdateMessage
-
-                h._impl.gui_api._websock_interface.queue_message(GuiUpdateMessage(h._impl.uuid, {"value": h.value}))
+            _write_value(h, v, force=True)  # sent even when the server believes the page shows it
 
     def show_slider_values(self, keys) -> None:
         """Bring the given sliders to the design's values (after a merged move)."""
-        with self._lock:
+        with self._lock, self.client.atomic():
             self._set_slider_values(self.app.session.design, keys=list(keys))
