@@ -4,6 +4,7 @@ background with progress; the ranked results; opening one (undoable); 'same robo
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -254,41 +255,39 @@ def test_metrics_name_the_example_a_design_is_the_same_robot_as():
         assert page.metrics()["same_robot_as"] == "none of the examples or search results"
 
 
-def _blocked_listing(monkeypatch):
-    """Make the search's listing wait until it is told to stop (a long enumeration, deterministic)."""
+@pytest.fixture
+def listing(monkeypatch):
+    """A designer whose search's listing waits until it is told to stop (a long enumeration,
+    deterministic), with a page on which that search has started and says it is listing."""
     from designer.explore import _search
 
-    def listing(task, catalog, *, max_candidates=None, should_stop=None):
+    def candidates(task, catalog, *, max_candidates=None, should_stop=None):
         while not should_stop():
-            import time
-
             time.sleep(0.01)
         raise _search.SearchStopped
 
-    monkeypatch.setattr(_search, "candidates", listing)
-
-
-def test_stop_while_listing_says_nothing_was_evaluated(monkeypatch):
-    _blocked_listing(monkeypatch)
+    monkeypatch.setattr(_search, "candidates", candidates)
     with DesignerHarness() as h:
         page = h.page()
         page.start_search(wait=False)
         page.client.wait_for(lambda: "Listing the candidates" in page.explore_status(), timeout=30)
-        page.stop_search()
-        status = page.wait_search(30)
-        assert "Stopped while listing the candidates; nothing was evaluated." in status
-        assert page.search_results() == [] and not h.app.explorer.state().running
+        yield h, page
 
 
-def test_the_designer_stopping_during_a_search_ends_it_and_removes_its_folder(monkeypatch):
-    _blocked_listing(monkeypatch)
-    with DesignerHarness() as h:
-        page = h.page()
-        page.start_search(wait=False)
-        page.client.wait_for(lambda: "Listing the candidates" in page.explore_status(), timeout=30)
-        folder = Path(h.app.explorer.state().output).parent
-        thread = h.app.explorer._thread
-        assert folder.is_dir()
+def test_stop_while_listing_says_nothing_was_evaluated(listing):
+    h, page = listing
+    page.stop_search()
+    status = page.wait_search(30)
+    assert "Stopped while listing the candidates; nothing was evaluated." in status
+    assert page.search_results() == [] and not h.app.explorer.state().running
+
+
+def test_the_designer_stopping_during_a_search_ends_it_and_removes_its_folder(listing):
+    h, page = listing
+    folder = Path(h.app.explorer.state().output).parent
+    thread = h.app.explorer._thread
+    assert folder.is_dir()
+    h.close()
     assert not thread.is_alive() and not folder.exists()
 
 

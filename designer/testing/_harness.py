@@ -670,6 +670,10 @@ class DesignerHarness:
                               message="the page to receive everything sent so far")
 
     def close(self) -> None:
+        """Close the pages and stop the designer (again: nothing)."""
+        if getattr(self, "_closed", False):
+            return
+        self._closed = True
         for p in self._pages:
             p.client.close()
         self.app.stop()
