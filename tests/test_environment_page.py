@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from designer.core import design_document, dumps
 from designer.examples import fig4_chain
 from designer.testing import DesignerHarness
 
@@ -83,3 +84,15 @@ def test_a_mesh_obstacle_from_the_trusted_folders_is_added_drawn_and_checked():
         assert f"obstacle '{name}'" in text(page, "**Collisions**")
         page.press("Undo")
         assert text(page, "**Collisions**") == "**Collisions**: none"
+
+
+def test_opening_a_design_without_a_floor_says_so_and_where_to_add_one():
+    with DesignerHarness() as h:  # the default design stands on a floor
+        page = h.page()
+        page.open_example("fig4_two_chain")  # a file from before surroundings: loaded as it is
+        assert h.session.design.environment is None or h.session.design.environment.floor is None
+        assert "opened example fig4_two_chain; it stands on no floor: the Surroundings tab adds one" in page.status()
+        page.set_floor("under the root module")
+        doc = h.session.design
+        page.upload("with_floor.json", dumps(design_document(doc)).encode())
+        assert page.status().endswith("opened with_floor.json")

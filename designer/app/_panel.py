@@ -443,13 +443,22 @@ class ClientPanel:
     def _on_upload(self, f) -> None:
         if self._run(lambda: self.app.session.load_bytes(f.content, f.name)):
             self.select(None)
-            self.message(f"opened {f.name}")
+            self.message(self._opened(f.name))
 
     def _open_example(self) -> None:
         name = self.example_dd.value
         if self._run(lambda: self.app.open_example(name)):
             self.select(None)
-            self.message(f"opened example {name}")
+            self.message(self._opened(f"example {name}"))
+
+    def _opened(self, what: str) -> str:
+        """'opened X', and a word when the design stands on no floor (a file
+        from before surroundings existed loads as it was: the user chooses)."""
+        d = self.app.session.design
+        env = d.environment
+        if d.modules and (env is None or env.floor is None):
+            return f"opened {what}; it stands on no floor: the Surroundings tab adds one"
+        return f"opened {what}"
 
     def slider_axis(self, key: tuple[str, int], design: Design) -> str | None:
         """The design's axis name for slider ``key`` (module id, axis index), if it still exists."""
