@@ -6,15 +6,19 @@
 For each design (the Fig. 4 two-module chain, the IMPROV arm, RobMAT chains of 8 and 32 modules; the
 end-effector is the design's first), on ``designer.testing.DesignerHarness`` over loopback:
 
-* **drag step**: the page drags the tool handle through 20 poses towards a pose the joints can give
-  (forward kinematics at random joint values near the current ones); the time from the first message
-  to the acknowledgement of the drag's end, per message (start, 20 moves, end). Each move is one IK
-  step on the server (damped least squares, joint limits, loops, no new collision), the sliders and
-  the scene updated and sent.
-* **IK step**: ``solve_ik`` alone with the tab's iteration budget, from the current values to those
-  targets (the bulk of the server's part).
-* **workspace**: ``sample_workspace`` of that end-effector, 5000 samples, collision-free, as the
-  tab's Sample button runs it (samples per second).
+* **drag**: the page drags the tool handle towards a pose the joints can give (forward kinematics at
+  random joint values near the current ones), sending its messages without waiting: the time from
+  the first message to the acknowledgement of the drag's end, not counting the views that follow a
+  moment later (``drag_tool(settle=False)``). A drag of one pose (start, one move, end: one IK step
+  on the server, with joint limits, loops and no new collision, then the sliders and the scene sent)
+  is the round trip of a step; a drag through 20 poses shows the merging: moves that queue while one
+  is solved are merged (the newest wins, as for a hand on the handle), so it costs far less than 20
+  steps.
+* **IK**: ``solve_ik`` alone with the tab's iteration budget per move (50) and at a drag's end (200,
+  to settle on the closest pose), from the current values to such targets.
+* **workspace**: ``sample_workspace`` of that end-effector, 5000 samples, collision-free (the
+  sampling behind the tab's Sample button, without the manipulability it then computes per point):
+  samples tried per second, and how many were dropped as colliding.
 
 Prints figures; asserts nothing.
 """
@@ -32,7 +36,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from designer.app._posing_tab import STEP_ITERATIONS, end_effectors  # noqa: E402
+from designer.app._posing_tab import END_ITERATIONS, STEP_ITERATIONS, end_effectors  # noqa: E402
 from designer.core import Design, load, model_of  # noqa: E402
 from designer.core._collision import collision_model_of  # noqa: E402
 from designer.core._ik import solve_ik  # noqa: E402
@@ -81,32 +85,36 @@ def bench(name: str, d: Design, drags: int, rng: np.random.Generator) -> dict:
     row = {"design": name, "modules": len(d.modules), "axes": len(d.q_vector()), "tool": label}
     # IK alone, with the tab's budget, towards targets like the drag's
     q0 = d.q_vector()
-    ik = []
-    for _ in range(30):
-        T = targets(d, link, rng)
-        t0 = time.perf_counter()
-        solve_ik(model, q0, link, T, position_only=False, max_iter=STEP_ITERATIONS)
-        ik.append(time.perf_counter() - t0)
-    row["ik step [ms]"] = 1e3 * statistics.median(ik[3:])
+    for col, budget in (("ik step [ms]", STEP_ITERATIONS), ("ik at the end [ms]", END_ITERATIONS)):
+        ik = []
+        for _ in range(30):
+            T = targets(d, link, rng)
+            t0 = time.perf_counter()
+            solve_ik(model, q0, link, T, position_only=False, max_iter=budget)
+            ik.append(time.perf_counter() - t0)
+        row[col] = 1e3 * statistics.median(ik[3:])
     # drags through the page
-    per_msg = []
+    times: dict[int, list[float]] = {1: [], STEPS: []}
     with DesignerHarness(d, timeout=60.0) as h:
         page = h.page()
         page.drag_tool(label, model.fk(h.session.design.q_vector())[link], position_only=False)  # warm up
         for _ in range(drags):
-            cur = h.session.design
-            T0 = model_of(cur).fk(cur.q_vector())[link]
-            poses = path(T0, targets(cur, link, rng), STEPS)
-            t0 = time.perf_counter()
-            page.drag_tool(label, poses, position_only=False)
-            per_msg.append((time.perf_counter() - t0) / (STEPS + 2))
-    row["drag step [ms]"] = 1e3 * statistics.median(per_msg)
+            for steps in times:
+                cur = h.session.design
+                T0 = model_of(cur).fk(cur.q_vector())[link]
+                poses = path(T0, targets(cur, link, rng), steps)
+                t0 = time.perf_counter()
+                page.drag_tool(label, poses, position_only=False, settle=False)
+                times[steps].append(time.perf_counter() - t0)
+                h.settle()
+    row["drag of 1 pose [ms]"] = 1e3 * statistics.median(times[1])
+    row[f"drag of {STEPS} poses [ms]"] = 1e3 * statistics.median(times[STEPS])
     # workspace, as the tab samples it
     cm = collision_model_of(d)
     t0 = time.perf_counter()
     ws = sample_workspace(model, link, 5000, rng=0, collision_model=cm if cm.checked.any() else None)
     dt = time.perf_counter() - t0
-    row["workspace [samples/s]"] = 5000 / dt
+    row["workspace [tried/s]"] = 5000 / dt
     row["colliding"] = ws.n_colliding
     return row
 

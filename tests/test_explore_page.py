@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from designer.app import _explorer
-from designer.app._explore_tab import label_hash
+from designer.app._explore_tab import NO_CHOICE, label_hash
 from designer.app._explorer import (
     edited_task,
     parse_modules_text,
@@ -19,7 +19,14 @@ from designer.app._explorer import (
     targets_text,
     task_fields,
 )
-from designer.core import FileFormatError, design_document, dumps, load, model_of
+from designer.core import (
+    DesignerError,
+    FileFormatError,
+    design_document,
+    dumps,
+    load,
+    model_of,
+)
 from designer.core._canonical import canonical_hash
 from designer.explore import parse_task, rank_key
 from designer.testing import DesignerHarness
@@ -44,6 +51,10 @@ def test_fields_show_the_task_and_read_back_to_it():
     # one field edited: only that field changes
     more = edited_task(task, **dict(task_fields(task), max_modules=2))
     assert more.max_modules == 2 and more.targets == task.targets and more.modules == task.modules
+    # a task without max_modules shows the size it implies; once any field changes, that is the limit
+    implied = parse_task({k: v for k, v in REACH_THREE.items() if k != "max_modules"}, "t")
+    bigger = edited_task(implied, **dict(task_fields(implied), modules="robmat: 5"))
+    assert bigger.size == task_fields(implied)["max_modules"] == 3
     assert parse_modules_text("robmat: 3, tool: 0-1") == {"robmat": 3, "tool": {"min": 0, "max": 1}}
     assert parse_targets_text("0.1 0 0.2\nfar 0.3, 0.1, 0.2 0.01\n\n") == [
         {"position": [0.1, 0.0, 0.2]}, {"name": "far", "position": [0.3, 0.1, 0.2], "tolerance": 0.01}]
@@ -86,6 +97,8 @@ def test_the_tab_offers_the_example_tasks_and_shows_the_targets_in_the_3d_view()
         page = h.page()
         assert "reach_three" in page.client.gui_by_label("Task", type="dropdown").props["options"]
         assert "Three points beyond a two-module arm (reach_three.json)" in page.explore_status()
+        notes = " ".join(REACH_THREE["notes"].split())
+        assert f"*{notes}*" in page.explore_status()  # the task's notes under its title
         f = page.task_fields()
         assert (f["modules"], int(f["max_modules"]), f["twists"], f["floor"]) == ("robmat: 3", 3, "0", True)
         assert f["targets"].splitlines()[0] == "front 0.2 0 0.25 0.003"
@@ -160,8 +173,7 @@ def test_a_search_ranks_results_and_one_opens_as_the_design_undoably():
 
         records = page.download_results()  # every record of the search, as the file on the server
         assert len(records) == 37 and {r["hash"] for r in records} >= {r["hash"] for r in rows}
-        assert f"`{st.output}`" in page.client.markdown_contents()[-1] or any(
-            st.output in md for md in page.client.markdown_contents())
+        assert any(f"`{st.output}`" in md for md in page.client.markdown_contents())  # named on the page
         page.open_result(1, "b")
         assert f"opened search result {rows[0]['hash'][:8]} (rank 1) at target b" in page.status()
         d = h.app.session.design
@@ -195,16 +207,15 @@ def test_the_page_stays_usable_while_a_search_runs_and_stop_keeps_what_was_found
         label = page.client.gui_by_label("Result", type="dropdown").props["options"][4]
         page.choose("Result", label)
         chosen = next(r["hash"] for r in ex.state().results if r["hash"].startswith(label_hash(label)))
-        page.client.wait_for(lambda: ex.rank_of(chosen) != 5, timeout=120)  # better records came: its rank moved
+        page.client.wait_for(lambda: ex.result(chosen)[1] != 5, timeout=120)  # better records came: its rank moved
         h.settle()
         assert label_hash(page.client.gui_value("Result")) == chosen[:8]
         page.press("Open result")
         assert canonical_hash(h.app.session.design) == chosen and chosen[:8] in page.status()
         page.press("Undo")
-        msg = page._do(lambda: page.client.set_gui_value(page.client.gui_by_label("Task", type="dropdown"),
-                                                         "(elsewhere.json)", force=True),
-                       "choosing another task", expect_refusal=True)
-        assert "stop it before changing the task" in msg or "no task named" in msg
+        with pytest.raises(DesignerError, match="stop it before changing the task"):
+            ex.load_example_task("reach_three")  # what choosing a task in the dropdown does
+        assert not page.client.gui_is_shown("Download results (JSON lines)")  # not while it runs
         # a page whose button was not disabled yet (a race) is refused by the server
         msg = page._do(lambda: page.client.click_button("Start search", force=True), "start", expect_refusal=True)
         assert "a search is running already" in msg
@@ -300,3 +311,101 @@ def test_a_page_is_told_when_another_page_replaces_the_task_it_was_editing():
         assert "changed on another page" in page.status()
         assert page.task_fields()["modules"] == "robmat: 3"  # the fields show the task now
         assert "changed on another page" not in other.status()
+
+
+# ------------------------------------------------------------ review fixes: results, warnings
+POSE = [[1, 0, 0, 0.2], [0, 1, 0, 0.0], [0, 0, 1, 0.25], [0, 0, 0, 1]]
+
+
+def _record(hash_, k):
+    return {"hash": hash_, "modules": 2, "types": {"robmat": 2},
+            "score": {"feasible": True, "reached": 2, "min_manipulability": 1.0 / k, "torque_margin": 0.5},
+            "design": {}, "targets": []}
+
+
+def _show_results(h, records):
+    from designer.app._events import PageEvent
+
+    ex = h.app.explorer
+    with ex._lock:
+        ex._state["results"] = tuple(records)
+    h.app.events.submit(PageEvent("task", -1, run=h.app._show_explore, acknowledge=False))
+    h.settle()
+
+
+def test_a_chosen_result_that_falls_out_of_the_list_is_not_replaced_by_another():
+    with DesignerHarness() as h:
+        page = h.page()
+        records = [_record(f"{k:02d}" + "a" * 14, k) for k in range(1, 4)]
+        _show_results(h, records)
+        label = page.client.gui_by_label("Result", type="dropdown").props["options"][2]
+        page.choose("Result", label)  # rank 3, hash 03aaaaaa
+        _show_results(h, [_record("00" + "b" * 14, 0.5)] + records[:2])  # a better one came; rank 3 fell out
+        assert page.client.gui_value("Result") == NO_CHOICE
+        assert "no longer listed" in page.press("Open result", expect_refusal=True)
+        _show_results(h, [_record("00" + "b" * 14, 0.5)] + records)  # the list moves on: still the user's call
+        assert page.client.gui_value("Result") == NO_CHOICE
+        with pytest.raises(DesignerError, match="no longer listed"):
+            h.app.explorer.result("ffffffff")  # the explorer refuses a hash it does not list
+
+
+def test_an_untouched_page_is_not_warned_and_a_page_whose_start_was_refused_is():
+    with DesignerHarness() as h:
+        page, other, third = h.page(), h.page(), h.page()
+        # the fields of a pose-target task are read differently: an untouched page is not warned
+        other.upload_task("posed.json", json.dumps(dict(REACH_THREE, title="posed",
+                                                         targets=[{"name": "p", "pose": POSE}])).encode())
+        h.settle()
+        assert all("changed on another page" not in p.status() for p in (page, other, third))
+        other.explore_task("reach_three")
+        h.settle()
+        assert all("changed on another page" not in p.status() for p in (page, other, third))
+        # a refused Start is no change of the task: this page's edits are still news when another changes it
+        page.edit_task(modules="robmat: 2", targets="a 0.1 0.2")
+        assert "got 2 numbers" in page.start_search(expect_refusal=True)
+        page.edit_task(targets="a 0.1 0.0 0.25 0.005")
+        other.upload_task("mine.json", json.dumps(dict(REACH_THREE, title="mine")).encode())
+        h.settle()
+        assert "changed on another page" in page.status()
+        assert "changed on another page" not in third.status()
+
+
+def test_a_new_search_says_it_replaced_the_results(monkeypatch):
+    from designer.explore import _search
+
+    def candidates(task, catalog, *, max_candidates=None, should_stop=None):
+        while not should_stop():
+            time.sleep(0.01)
+        raise _search.SearchStopped
+
+    monkeypatch.setattr(_search, "candidates", candidates)
+    with DesignerHarness() as h:
+        page = h.page()
+        _show_results(h, [_record("01" + "a" * 14, 1)])
+        page.edit_task(max_modules=2)  # an edited task clears the results too: still said
+        page.start_search(wait=False)
+        assert "the previous results were replaced" in page.status()
+        page.stop_search()
+        page.wait_search(30)
+        assert not page.client.gui_is_shown("Download results (JSON lines)")  # nothing was written
+
+
+def test_closing_leaves_the_folder_of_a_search_that_did_not_end(tmp_path, monkeypatch):
+    import threading
+
+    from designer.app._explorer import Explorer
+    from designer.core import builtin_catalog
+
+    ex = Explorer(builtin_catalog, None)
+    release = threading.Event()
+    ex._thread = threading.Thread(target=release.wait, daemon=True)
+    ex._thread.start()
+    ex._folder = tmp_path / "search"
+    ex._folder.mkdir()
+    monkeypatch.setattr(Explorer, "CLOSE_WAIT_S", 0.05)
+    ex.close()
+    assert ex._folder.is_dir()  # the thread may still write there: not removed under it
+    release.set()
+    ex._thread.join()
+    ex.close()
+    assert not ex._folder.exists()

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 
 RESULTS_SHOWN = 10
 NO_RESULT = "(no results yet)"
+NO_CHOICE = "(choose a result: yours is no longer listed)"
 FIRST_REACHED = "(the first it reaches)"
 HEAD = "**Explore**"
 
@@ -42,8 +43,8 @@ def progress_markdown(st) -> str:
     task = st.task
     title = (task.title or "untitled task") if task is not None else "no task"
     lines = [f"{HEAD}: {title}, {st.source}" if st.source == EDITED else f"{HEAD}: {title} ({st.source})"]
-    if task is not None and task.notes:
-        lines.append(f"*{task.notes.strip()}*")
+    if task is not None and task.notes and task.notes.strip():
+        lines.append(f"*{' '.join(task.notes.split())}*")
     if st.running:
         if st.phase == "enumerating":
             lines.append("Listing the candidates (every robot the task's modules make)...")
@@ -80,7 +81,7 @@ def results_markdown(explorer, st) -> str:
         rows.append(f"\n... and {more} more in the list below.")
     if st.output:
         rows.append(f"\nEvery record of this search is in `{st.output}` on the server (Download results "
-                    "below); the next search replaces this list.")
+                    f"below{' once it ends' if st.running else ''}); the next search replaces this list.")
     return "\n".join(rows)
 
 
@@ -108,6 +109,7 @@ class ExploreTab:
         self._task_version = -1
         self._acting = False  # this page changed the task (its fields are not someone else's to warn about)
         self._shown: dict = {}  # the fields as last written from the task
+        self._shown_task = None  # that task
         self._results: tuple = ()
         self.status_md = gui.add_markdown(HEAD)
         names = ex.task_names()
@@ -181,8 +183,13 @@ class ExploreTab:
         if st.results != self._results:
             self._results = st.results
             opts = tuple(result_label(k, r) for k, r in enumerate(st.results, 1)) or (NO_RESULT,)
-            chosen = label_hash(self.result_dd.value)  # keep the user's robot chosen as its rank moves
-            keep = next((o for o in opts if chosen is not None and label_hash(o) == chosen), opts[0])
+            cur = self.result_dd.value
+            chosen = label_hash(cur)  # keep the user's robot chosen as its rank moves
+            keep = next((o for o in opts if chosen is not None and label_hash(o) == chosen), None)
+            if st.results and keep is None and (chosen is not None or cur == NO_CHOICE):
+                # It fell out of the list: never put another robot in its place without a word.
+                opts, keep = (NO_CHOICE,) + opts, NO_CHOICE
+            keep = keep or opts[0]
             self.result_dd.options = opts
             if self.result_dd.value != keep:
                 self.result_dd.value = keep
@@ -214,15 +221,16 @@ class ExploreTab:
         opts = (FIRST_REACHED,) + tuple(task.target_names())
         self.pose_dd.options = opts
         self.pose_dd.value = FIRST_REACHED
-        self._shown = self._read_fields(task)
+        self._shown, self._shown_task = self._read_fields(task), task
 
     def _read_fields(self, task) -> dict:
         return dict(modules=self.modules_txt.value, max_modules=int(self.max_n.value), twists=self.twists_dd.value,
                     floor=bool(self.floor_cb.value), targets=None if has_pose_targets(task) else self.targets_txt.value)
 
     def _fields_edited(self) -> bool:
-        """Whether the user typed into the fields since they were last shown."""
-        task = self.app.explorer.state().task
+        """Whether the user typed into the fields since they were last shown
+        (read as they were shown: for the task shown then)."""
+        task = self._shown_task
         return bool(self._shown) and task is not None and self._read_fields(task) != self._shown
 
     # ----------------------------------------------------------- actions
@@ -234,6 +242,7 @@ class ExploreTab:
         self._acting = True
         if self.panel._run(lambda: self.app.explorer.load_example_task(name), f"task {name} loaded"):
             return
+        self._acting = False
         self._task_version = -1  # refused: show the current task again
         self.show()
 
@@ -242,7 +251,8 @@ class ExploreTab:
             self.panel.message("the upload arrived empty", error=True)
             return
         self._acting = True
-        self.panel._run(lambda: self.app.explorer.load_task_bytes(f.content, f.name), f"task {f.name} loaded")
+        if not self.panel._run(lambda: self.app.explorer.load_task_bytes(f.content, f.name), f"task {f.name} loaded"):
+            self._acting = False  # refused: nothing changed, and a later change by another page is news
 
     def _start(self) -> None:
         ex = self.app.explorer
@@ -252,12 +262,14 @@ class ExploreTab:
             st = ex.state()
             if st.running:
                 raise DesignerError("a search is running already (Stop search first)")
+            replaced.append(bool(st.results))  # before the edits: a changed task clears them too
             self._acting = True
             ex.apply_edits(**self._read_fields(st.task))
-            replaced.append(bool(ex.state().results))
             ex.start()
 
-        if self.panel._run(start):
+        if not self.panel._run(start):
+            self._acting = False
+        else:
             self.panel.message("search started; it runs in the background (the page stays usable)"
                                + ("; the previous results were replaced" if replaced and replaced[0] else ""))
 
@@ -270,6 +282,10 @@ class ExploreTab:
         if value == NO_RESULT:
             self.panel.message("no result to open yet: start a search first", error=True)
             return
+        if value == NO_CHOICE:
+            self.panel.message("the result you chose is no longer listed (better ones came): choose one of "
+                               "those shown", error=True)
+            return
         short = label_hash(value)
         target = None if self.pose_dd.value == FIRST_REACHED else self.pose_dd.value
         ex = self.app.explorer
@@ -277,9 +293,8 @@ class ExploreTab:
         def open_it():
             if short is None:
                 raise DesignerError(f"{value!r} is not one of the results listed")
-            rec = ex.result(short)  # by hash, from one snapshot: the ranks move while a search runs
+            rec, rank = ex.result(short)  # by hash, from one snapshot: the ranks move while a search runs
             design, note = ex.result_design(rec, target)
-            rank = ex.rank_of(rec["hash"])
             self.app.session.open_design(design, f"search result {rec['hash'][:8]}",
                                          f"open search result {rec['hash'][:8]} (rank {rank})")
             return f"opened search result {rec['hash'][:8]} (rank {rank}){note} (Undo brings the old design back)"

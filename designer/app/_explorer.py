@@ -178,6 +178,8 @@ def edited_task(task, *, modules: str, max_modules: int, twists: str, floor: boo
         changed = True
     if not changed:
         return task
+    if data.get("max_modules") is None:  # the size the field shows was derived: it is the limit now
+        data["max_modules"] = int(max_modules)
     if data.get("root_types"):
         data["root_types"] = [t for t in data["root_types"] if t in data["modules"]] or None
         if data["root_types"] is None:
@@ -302,13 +304,15 @@ class Explorer:
             return not t.is_alive()
         return True
 
+    CLOSE_WAIT_S = 30.0
+
     def close(self) -> None:
         self._stop.set()
-        if not self.wait(30):  # the search thread still writes there: leave the folder rather than race it
+        if not self.wait(self.CLOSE_WAIT_S):  # the search thread still writes there: leave the folder rather than race it
             import logging
 
-            logging.getLogger(__name__).warning("the search did not stop in 30 s; its folder %s is left",
-                                                self._folder)
+            logging.getLogger(__name__).warning("the search did not stop in %.0f s; its folder %s is left",
+                                                self.CLOSE_WAIT_S, self._folder)
             return
         if self._folder is not None:
             shutil.rmtree(self._folder, ignore_errors=True)
@@ -374,23 +378,18 @@ class Explorer:
             return ExploreState(task=self._task, source=self._source, task_version=self._task_version,
                                 **self._state)
 
-    def result(self, hash_: str) -> dict:
+    def result(self, hash_: str) -> tuple[dict, int]:
         """The listed result whose canonical hash is (or starts with)
-        ``hash_``, from one snapshot; refused when it is no longer listed."""
+        ``hash_``, and its rank, from one snapshot; refused when it is no
+        longer listed."""
         results = self.state().results
-        found = [r for r in results if r["hash"].startswith(hash_)] if hash_ else []
+        found = [(r, k) for k, r in enumerate(results, 1) if r["hash"].startswith(hash_)] if hash_ else []
         if len(found) != 1:
             if not found:
-                raise DesignerError(f"result {hash_} is no longer listed (a new search started, or the task "
-                                    "changed): choose one of the results shown")
+                raise DesignerError(f"result {hash_} is no longer listed (it fell out of the best {KEEP}, a new "
+                                    "search started, or the task changed): choose one of the results shown")
             raise DesignerError(f"{len(found)} results have a hash starting {hash_}: give more of it")
         return found[0]
-
-    def rank_of(self, hash_: str) -> int | None:
-        for k, r in enumerate(self.state().results, 1):
-            if r["hash"] == hash_:
-                return k
-        return None
 
     def result_design(self, rec: dict, target: str | None = None) -> tuple[Design, str]:
         """The design of the result ``rec`` at the joint values that reach

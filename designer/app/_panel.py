@@ -155,6 +155,8 @@ def _write_value(h, value: float, *, force: bool = False) -> None:
     from viser._messages import GuiUpdateMessage
 
     impl = h._impl
+    if impl.removed:  # as viser's setter: no message for an element the page no longer has
+        return
     value = type(impl.value)(value)
     if impl.value == value and not force:
         return

@@ -553,10 +553,14 @@ class DesignerPage:
 
         return parse_tool_status(self._md_starting("**Tool**") or "")
 
-    def drag_tool(self, link_label: str, T_world_targets, *, position_only: bool | None = None) -> dict[str, Any]:
+    def drag_tool(self, link_label: str, T_world_targets, *, position_only: bool | None = None,
+                  settle: bool = True) -> dict[str, Any] | None:
         """Drag end-effector ``link_label``'s handle through one 4x4 world pose
         or a list of them (one drag: start, an update per pose, end) and
-        return what the page then says (:meth:`tool_status`)."""
+        return what the page then says (:meth:`tool_status`). With
+        ``settle=False``, return (None) as soon as the server has acknowledged
+        the drag's end, before the views that follow it (the Physics view, a
+        moment later) have arrived: for timing a drag."""
         from viser import transforms as vtf
 
         Ts = np.asarray(T_world_targets, dtype=float)
@@ -574,6 +578,8 @@ class DesignerPage:
         # Start, one update per pose and the end are each acknowledged.
         self.client.wait_for(lambda: self._acks() >= n + len(targets) + 2, timeout=self.timeout,
                              message="the server to acknowledge the whole drag")
+        if not settle:
+            return None
         self.harness.settle(self)
         return self.tool_status()
 
