@@ -267,9 +267,8 @@ def test_metrics_name_the_example_a_design_is_the_same_robot_as():
 
 
 @pytest.fixture
-def listing(monkeypatch):
-    """A designer whose search's listing waits until it is told to stop (a long enumeration,
-    deterministic), with a page on which that search has started and says it is listing."""
+def endless_listing(monkeypatch):
+    """The search's listing waits until it is told to stop (a long enumeration, deterministic)."""
     from designer.explore import _search
 
     def candidates(task, catalog, *, max_candidates=None, should_stop=None):
@@ -278,6 +277,11 @@ def listing(monkeypatch):
         raise _search.SearchStopped
 
     monkeypatch.setattr(_search, "candidates", candidates)
+
+
+@pytest.fixture
+def listing(endless_listing):
+    """A designer with a page on which a search has started and says it is listing."""
     with DesignerHarness() as h:
         page = h.page()
         page.start_search(wait=False)
@@ -370,15 +374,7 @@ def test_an_untouched_page_is_not_warned_and_a_page_whose_start_was_refused_is()
         assert "changed on another page" not in third.status()
 
 
-def test_a_new_search_says_it_replaced_the_results(monkeypatch):
-    from designer.explore import _search
-
-    def candidates(task, catalog, *, max_candidates=None, should_stop=None):
-        while not should_stop():
-            time.sleep(0.01)
-        raise _search.SearchStopped
-
-    monkeypatch.setattr(_search, "candidates", candidates)
+def test_a_new_search_says_it_replaced_the_results(endless_listing):
     with DesignerHarness() as h:
         page = h.page()
         _show_results(h, [_record("01" + "a" * 14, 1)])
