@@ -23,9 +23,9 @@ from ._explorer import (
     EDITED,
     describe_types,
     has_pose_targets,
-    modules_text,
     score_text,
     targets_text,
+    task_fields,
 )
 
 if TYPE_CHECKING:
@@ -108,8 +108,7 @@ class ExploreTab:
         ex = self.app.explorer
         self._task_version = -1
         self._acting = False  # this page changed the task (its fields are not someone else's to warn about)
-        self._shown: dict = {}  # the fields as last written from the task
-        self._shown_task = None  # that task
+        self._shown_task = None  # the task the fields were last written from
         self._results: tuple = ()
         self.status_md = gui.add_markdown(HEAD)
         names = ex.task_names()
@@ -209,19 +208,20 @@ class ExploreTab:
         want = stem if stem in names else f"({st.source})"
         if self.task_dd.value != want:
             self.task_dd.value = want
-        self.modules_txt.value = modules_text(task)
-        self.max_n.value = task.size
-        self.twists_dd.value = "0" if task.twists == 0 else "all"
-        self.floor_cb.value = task.floor is not None
+        f = task_fields(task)
+        self.modules_txt.value = f["modules"]
+        self.max_n.value = f["max_modules"]
+        self.twists_dd.value = f["twists"]
+        self.floor_cb.value = f["floor"]
         pose = has_pose_targets(task)
-        self.targets_txt.value = targets_text(task)
+        self.targets_txt.value = targets_text(task)  # a pose task's positions too (the field is locked)
         self.targets_txt.disabled = pose
         self.targets_txt.hint = ("This task has pose targets: the positions are shown; edit orientations in its file"
                                  if pose else "One per line: name x y z tolerance (metres, in the world frame)")
         opts = (FIRST_REACHED,) + tuple(task.target_names())
         self.pose_dd.options = opts
         self.pose_dd.value = FIRST_REACHED
-        self._shown, self._shown_task = self._read_fields(task), task
+        self._shown_task = task
 
     def _read_fields(self, task) -> dict:
         return dict(modules=self.modules_txt.value, max_modules=int(self.max_n.value), twists=self.twists_dd.value,
@@ -231,7 +231,7 @@ class ExploreTab:
         """Whether the user typed into the fields since they were last shown
         (read as they were shown: for the task shown then)."""
         task = self._shown_task
-        return bool(self._shown) and task is not None and self._read_fields(task) != self._shown
+        return task is not None and self._read_fields(task) != task_fields(task)
 
     # ----------------------------------------------------------- actions
     def _choose_task(self) -> None:
