@@ -27,6 +27,7 @@ from ..session import Change, Session
 from ._events import EventWorker, PageEvent, merge_slider_runs
 from ._explorer import Explorer
 from ._graph_svg import graph_svg
+from ._markup import Html, Md, add_markdown, code, show
 from ._guard import AccessPolicy, guarded_server
 from ._panel import (
     ClientPanel,
@@ -105,7 +106,7 @@ class DesignerApp:
         # event caused, so a harness that sees it knows those have arrived
         # (each page's own counter says which value to wait for).
         self._epoch = 0
-        self._epoch_md = self.server.gui.add_markdown("epoch 0", visible=False)
+        self._epoch_md = add_markdown(self.server.gui, Md("epoch 0"), visible=False)
         self._panels: dict[int, ClientPanel] = {}
         self._derived: tuple | None = None  # (design, (metrics, graph svg, canonical hash))
         self._example_hashes: dict[str, tuple[float, str | None]] = {}  # example -> (mtime, hash)
@@ -149,9 +150,9 @@ class DesignerApp:
             raise FileFormatError(f"no example named {name!r} (examples: {', '.join(self.example_names()) or 'none'})")
         return self.session.load_path(self.examples_dir / f"{name}.json")
 
-    def autosave_note(self) -> str:
+    def autosave_note(self) -> Md:
         p = self.session.autosave_path
-        return f"Autosave: `{p}` (every edit)" if p else "Autosave is off."
+        return Md(f"Autosave: {code(p)} (every edit)") if p else Md("Autosave is off.")
 
     def panel(self, client_id: int) -> ClientPanel | None:
         return self._panels.get(client_id)
@@ -189,7 +190,7 @@ class DesignerApp:
             acks = Counter(ev.client_id for ev in run if ev.acknowledge)
             if acks:
                 self._epoch += 1
-                self._epoch_md.content = f"epoch {self._epoch}"
+                show(self._epoch_md, Md(f"epoch {self._epoch}"))
             for cid, n in acks.items():
                 p = self._panels.get(cid)
                 if p is not None:
@@ -363,7 +364,7 @@ class DesignerApp:
 
     # The views that take a while (metrics, the graph picture) are computed
     # off the edit path, without the session lock, and shown when ready.
-    def derived_views(self, design: Design) -> tuple[str, str] | None:
+    def derived_views(self, design: Design) -> tuple[Md, Html] | None:
         """(metrics markdown, graph SVG) of ``design`` if already computed."""
         hit = self._derived
         if hit is None or hit[0] is not design:
@@ -529,7 +530,7 @@ class DesignerApp:
         except Exception:  # noqa: BLE001
             return ()
 
-    def physics_views(self, design: Design | None = None, contacts: list | None = None) -> tuple[str, str]:
+    def physics_views(self, design: Design | None = None, contacts: list | None = None) -> tuple[Md, Html]:
         """(Physics markdown, load chart SVG) of the design at its pose."""
         from ..core._statics import statics_summary
 
@@ -538,10 +539,10 @@ class DesignerApp:
         try:
             summary = statics_summary(design) if design.modules else None
         except Exception as e:  # noqa: BLE001 - a failing view is reported, not fatal
-            return physics_markdown(design, None, len(contacts), f"{type(e).__name__}: {e}"), ""
+            return physics_markdown(design, None, len(contacts), f"{type(e).__name__}: {e}"), Html("")
         return physics_markdown(design, summary, len(contacts)), load_chart_svg(summary)
 
-    def collisions_text(self) -> str:
+    def collisions_text(self) -> Md:
         d = self.session.design
         return collisions_markdown(d, self._contacts(d), self._unchecked(d))
 
@@ -564,7 +565,7 @@ class DesignerApp:
         A page that has received both markers has received all of it."""
         with self.session.lock:
             self._epoch += 1
-            self._epoch_md.content = f"epoch {self._epoch}"
+            show(self._epoch_md, Md(f"epoch {self._epoch}"))
             return self._epoch, {cid: p.mark() for cid, p in list(self._panels.items())}
 
     def stop(self) -> None:

@@ -18,6 +18,7 @@ import viser.transforms as vtf
 from ..core import DesignerError
 from ..core._environment import Obstacle
 from ._events import PageEvent
+from ._markup import Md, add_markdown, esc, show
 
 if TYPE_CHECKING:
     from ._panel import ClientPanel
@@ -35,7 +36,7 @@ class EnvironmentTab:
         self.app = panel.app
         self.selected: str | None = None
         self._handle = None
-        self.status_md = gui.add_markdown("")
+        self.status_md = add_markdown(gui)
         self.floor_dd = gui.add_dropdown("Floor", FLOOR_CHOICES, initial_value=FLOOR_CHOICES[0])
         self.floor_z = gui.add_number("Floor height (m)", 0.0, step=0.005, visible=False)
         self.shape_dd = gui.add_dropdown("New obstacle's shape", SHAPES, initial_value="box")
@@ -97,8 +98,8 @@ class EnvironmentTab:
             head = "**Floor**: under the root module (place a module first)."
         else:
             head = f"**Floor** at z = {z:.3f} m" + (" (under the root module)" if floor.z == "auto" else "")
-        self.status_md.content = head + f"\n\n**Obstacles**: {len(names) or 'none'}" + (
-            f" ({', '.join(names[:8])}{' ...' if len(names) > 8 else ''})" if names else "")
+        show(self.status_md, Md(head + f"\n\n**Obstacles**: {len(names) or 'none'}" + (
+            f" ({esc(', '.join(names[:8]))}{' ...' if len(names) > 8 else ''})" if names else "")))
 
     def _show_selected(self, d) -> None:
         ob = None

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 from ..core import DesignerError
 from ._events import PageEvent
+from ._markup import Md, add_markdown, cell, code, esc, show
 from ._explorer import (
     EDITED,
     describe_types,
@@ -38,13 +39,14 @@ FIRST_REACHED = "(the first it reaches)"
 HEAD = "**Explore**"
 
 
-def progress_markdown(st) -> str:
+def progress_markdown(st) -> Md:
     """The progress line of the tab."""
     task = st.task
-    title = (task.title or "untitled task") if task is not None else "no task"
-    lines = [f"{HEAD}: {title}, {st.source}" if st.source == EDITED else f"{HEAD}: {title} ({st.source})"]
+    title = esc((task.title or "untitled task") if task is not None else "no task")
+    source = esc(st.source)
+    lines = [f"{HEAD}: {title}, {source}" if st.source == EDITED else f"{HEAD}: {title} ({source})"]
     if task is not None and task.notes and task.notes.strip():
-        lines.append(f"*{' '.join(task.notes.split())}*")
+        lines.append(f"*{esc(' '.join(task.notes.split()))}*")
     if st.running:
         if st.phase == "enumerating":
             lines.append("Listing the candidates (every robot the task's modules make)...")
@@ -54,16 +56,16 @@ def progress_markdown(st) -> str:
             lines.append(f"Evaluating {st.size or '?'}-module candidates: {st.evaluated:,} of {st.todo:,} "
                          f"({st.rate:.1f} per s); {st.reaching:,} reach every target so far.")
     if st.message:
-        lines.append(("⚠ " if st.error else "") + st.message)
+        lines.append(Md("⚠ " if st.error else "") + esc(st.message))
     elif not st.running and not st.results:
         lines.append("Edit the task below or pick another, then Start search.")
-    return "\n\n".join(lines)
+    return Md("\n\n".join(lines))
 
 
-def results_markdown(explorer, st) -> str:
+def results_markdown(explorer, st) -> Md:
     """The ranked results as a table (the best RESULTS_SHOWN)."""
     if not st.results:
-        return "*No results yet.*"
+        return Md("*No results yet.*")
     n_targets = len(st.task.targets) if st.task is not None else 0
     rows = ["| rank | modules | types | reached | min manipulability | torque margin | dof | hash |",
             "|---|---|---|---|---|---|---|---|"]
@@ -73,16 +75,16 @@ def results_markdown(explorer, st) -> str:
             dof = explorer.result_metrics(rec)["dof"]
         except Exception:  # noqa: BLE001 - a row without metrics is still a row
             dof = "?"
-        rows.append(f"| {k} | {rec['modules']} | {describe_types(rec)} | {s['reached']}/{n_targets} | "
-                    f"{score_text(s['min_manipulability'])} | {score_text(s['torque_margin'], 3)} | {dof} | "
-                    f"{rec['hash']} |")
+        rows.append(f"| {k} | {cell(rec['modules'])} | {cell(describe_types(rec))} | {cell(s['reached'])}/{n_targets} | "
+                    f"{cell(score_text(s['min_manipulability']))} | {cell(score_text(s['torque_margin'], 3))} | "
+                    f"{cell(dof)} | {cell(rec['hash'])} |")
     more = len(st.results) - RESULTS_SHOWN
     if more > 0:
         rows.append(f"\n... and {more} more in the list below.")
     if st.output:
-        rows.append(f"\nEvery record of this search is in `{st.output}` on the server (Download results "
+        rows.append(f"\nEvery record of this search is in {code(st.output)} on the server (Download results "
                     f"below{' once it ends' if st.running else ''}); the next search replaces this list.")
-    return "\n".join(rows)
+    return Md("\n".join(rows))
 
 
 def result_label(k: int, rec: dict) -> str:
@@ -110,7 +112,7 @@ class ExploreTab:
         self._acting = False  # this page changed the task (its fields are not someone else's to warn about)
         self._shown_task = None  # the task the fields were last written from
         self._results: tuple = ()
-        self.status_md = gui.add_markdown(HEAD)
+        self.status_md = add_markdown(gui, Md(HEAD))
         names = ex.task_names()
         self.task_dd = gui.add_dropdown("Task", tuple(names) or ("(none)",), initial_value=(names or ["(none)"])[0])
         self.upload = gui.add_upload_button("Open task file", mime_type="application/json",
@@ -125,7 +127,7 @@ class ExploreTab:
         self.start_btn = gui.add_button("Start search", hint="Apply the fields above and search in the background")
         self.stop_btn = gui.add_button("Stop search", color="red", visible=False)
         self.progress = gui.add_progress_bar(0.0, visible=False, animated=True)
-        self.results_md = gui.add_markdown("")
+        self.results_md = add_markdown(gui)
         self.result_dd = gui.add_dropdown("Result", (NO_RESULT,), initial_value=NO_RESULT)
         self.pose_dd = gui.add_dropdown("Pose at target", (FIRST_REACHED,), initial_value=FIRST_REACHED)
         self.open_btn = gui.add_button("Open result", hint="Make it the current design (Undo brings yours back)")
@@ -173,12 +175,8 @@ class ExploreTab:
             v = round(100.0 * frac, 1)
             if abs(self.progress.value - v) > 1e-9:
                 self.progress.value = v
-        text = progress_markdown(st)
-        if self.status_md.content != text:
-            self.status_md.content = text
-        table = results_markdown(ex, st)
-        if self.results_md.content != table:
-            self.results_md.content = table
+        show(self.status_md, progress_markdown(st))
+        show(self.results_md, results_markdown(ex, st))
         if st.results != self._results:
             self._results = st.results
             opts = tuple(result_label(k, r) for k, r in enumerate(st.results, 1)) or (NO_RESULT,)

@@ -9,12 +9,12 @@ reads top-down; loop edges run across layers).
 
 from __future__ import annotations
 
-import html
 import math
 
 import networkx as nx
 
 from ..core import Design, LinkRef, kinematic_graph
+from ._markup import Html, html_esc
 
 
 def layout(design: Design, g: nx.MultiGraph) -> dict[str, tuple[float, float]]:
@@ -39,12 +39,12 @@ def layout(design: Design, g: nx.MultiGraph) -> dict[str, tuple[float, float]]:
     return pos
 
 
-def graph_svg(design: Design, *, unit: float = 70.0, max_nodes: int = 400) -> str:
+def graph_svg(design: Design, *, unit: float = 70.0, max_nodes: int = 400) -> Html:
     g = kinematic_graph(design)
     if g.number_of_nodes() == 0:
-        return "<p><i>empty design</i></p>"
+        return Html("<p><i>empty design</i></p>")
     if g.number_of_nodes() > max_nodes:
-        return f"<p><i>{g.number_of_nodes()} links: too many to draw legibly; see the AIM and metrics.</i></p>"
+        return Html(f"<p><i>{g.number_of_nodes()} links: too many to draw legibly; see the AIM and metrics.</i></p>")
     pos = layout(design, g)
     xs = [p[0] for p in pos.values()]
     ys = [p[1] for p in pos.values()]
@@ -70,7 +70,7 @@ def graph_svg(design: Design, *, unit: float = 70.0, max_nodes: int = 400) -> st
         off = 8.0 * k  # parallel joints between the same links
         ax, ay = x1 + ux * r + nx_ * off, y1 + uy * r + ny_ * off
         bx, by = x2 - ux * r + nx_ * off, y2 - uy * r + ny_ * off
-        label = html.escape(d["label"])
+        label = html_esc(d["label"])
         if d["type"] == "c":
             for s in (-2.0, 2.0):
                 out.append(f'<line x1="{ax + nx_ * s:.1f}" y1="{ay + ny_ * s:.1f}" x2="{bx + nx_ * s:.1f}" '
@@ -80,6 +80,7 @@ def graph_svg(design: Design, *, unit: float = 70.0, max_nodes: int = 400) -> st
                 pnum = ports.get(node)
                 if isinstance(pnum, tuple):
                     pnum = "/".join(map(str, pnum))
+                pnum = html_esc(pnum)
                 sgn = 1 if node == u else -1
                 out.append(f'<text x="{px + ux * 10 * sgn + nx_ * 9:.1f}" y="{py + uy * 10 * sgn + ny_ * 9 + 3:.1f}" '
                            f'fill="#b00" text-anchor="middle">{pnum}</text>')
@@ -88,13 +89,13 @@ def graph_svg(design: Design, *, unit: float = 70.0, max_nodes: int = 400) -> st
             out.append(f'<line x1="{sx:.1f}" y1="{sy:.1f}" x2="{tx:.1f}" y2="{ty:.1f}" stroke="#333" stroke-width="1.5" '
                        f'marker-end="url(#arrow)" data-joint="{label}"/>')
         mx, my = (ax + bx) / 2 + nx_ * 12, (ay + by) / 2 + ny_ * 12
-        out.append(f'<text x="{mx:.1f}" y="{my:.1f}" fill="#236" text-anchor="middle">{label} {html.escape(d["type"])}</text>')
+        out.append(f'<text x="{mx:.1f}" y="{my:.1f}" fill="#236" text-anchor="middle">{label} {html_esc(d["type"])}</text>')
     for n, (x, y) in P.items():
         attrs = g.nodes[n]
         fill = "#fde" if attrs["end_effector"] else "#eef"
-        out.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="{r}" fill="{fill}" stroke="#224" data-link="{html.escape(n)}"/>')
-        out.append(f'<text x="{x:.1f}" y="{y + 3.5:.1f}" text-anchor="middle" font-weight="bold">{html.escape(n)}</text>')
+        out.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="{r}" fill="{fill}" stroke="#224" data-link="{html_esc(n)}"/>')
+        out.append(f'<text x="{x:.1f}" y="{y + 3.5:.1f}" text-anchor="middle" font-weight="bold">{html_esc(n)}</text>')
     out.append("</svg>")
     legend = ("<p style='font-size:11px'>Links L<i>i</i> (vertices); single arrow: internal joint from -1 to 1; "
               "double line: connector, red numbers are the ports.</p>")
-    return "".join(out) + legend
+    return Html("".join(out) + legend)

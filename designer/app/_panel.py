@@ -25,6 +25,7 @@ from ..core._environment import new_design_environment
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._explore_tab import ExploreTab
+from ._markup import Html, Md, add_html, add_markdown, cell, esc, html_esc, show
 
 if TYPE_CHECKING:
     from ._app import DesignerApp
@@ -39,7 +40,7 @@ class Selection:
     module: str | None = None
 
 
-def metrics_markdown(m: dict) -> str:
+def metrics_markdown(m: dict) -> Md:
     rows = ["| metric | value |", "|---|---|"]
     for k, v in m.items():
         if k == "repeated_pattern":
@@ -48,8 +49,8 @@ def metrics_markdown(m: dict) -> str:
             v = ", ".join(f"{a}: {b}" for a, b in v.items()) or "none"
         elif isinstance(v, list):
             v = ", ".join(map(str, v)) or "none"
-        rows.append(f"| {k} | {v} |")
-    return "\n".join(rows)
+        rows.append(f"| {cell(k)} | {cell(v)} |")
+    return Md("\n".join(rows))
 
 
 COLLISIONS_SHOWN = 6
@@ -57,11 +58,11 @@ WORST_SAMPLES = 2000
 CHART_AXES = 36
 
 
-def physics_markdown(design: Design, summary: dict | None, n_contacts: int, error: str | None = None) -> str:
+def physics_markdown(design: Design, summary: dict | None, n_contacts: int, error: str | None = None) -> Md:
     if error:
-        return f"**Physics**: could not be computed ({error})"
+        return Md(f"**Physics**: could not be computed ({esc(error)})")
     if not design.modules or summary is None:
-        return "**Physics**: the design is empty."
+        return Md("**Physics**: the design is empty.")
     lines = [f"**Mass**: {summary['mass_kg']:.3f} kg"]
     worst, ratio = summary["worst_axis"], summary["max_load_ratio"]
     if worst is None:
@@ -69,11 +70,11 @@ def physics_markdown(design: Design, summary: dict | None, n_contacts: int, erro
     else:
         over = [a for a, r in summary["load_ratio"].items() if r is not None and r > 1]
         verdict = "it cannot hold this pose" if over else "it holds this pose"
-        lines.append(f"**Worst axis**: {worst}, {ratio * 100:.0f} % of its torque limit "
+        lines.append(f"**Worst axis**: {esc(worst)}, {ratio * 100:.0f} % of its torque limit "
                      f"({summary['gravity_torques'][worst]:+.3f} N m); {verdict}"
                      + (f" ({len(over)} axes over their limit)" if over else ""))
     lines.append(f"**Collisions**: {n_contacts or 'none'}")
-    return "\n\n".join(lines)
+    return Md("\n\n".join(lines))
 
 
 def _ratio_color(r: float) -> str:
@@ -86,14 +87,14 @@ def _ratio_color(r: float) -> str:
     return "#2ca02c"
 
 
-def load_chart_svg(summary: dict | None) -> str:
+def load_chart_svg(summary: dict | None) -> Html:
     """Bars of |tau| / tau_max per axis (the largest first when there are
     many), coloured by how close each is to its limit; a line at 100 %."""
     if not summary:
-        return ""
+        return Html("")
     items = [(a, r) for a, r in summary["load_ratio"].items() if r is not None]
     if not items:
-        return ""
+        return Html("")
     note = ""
     if len(items) > CHART_AXES:
         note = f"the {CHART_AXES} most loaded of {len(items)} axes"
@@ -106,43 +107,43 @@ def load_chart_svg(summary: dict | None) -> str:
     for k, (a, r) in enumerate(items):
         y = 10 + k * (bar + gap)
         w = max(1.0, min(r, top) * scale)
-        rows.append(f'<text x="{left - 4}" y="{y + bar - 3}" text-anchor="end" font-size="11">{a}</text>'
+        rows.append(f'<text x="{left - 4}" y="{y + bar - 3}" text-anchor="end" font-size="11">{html_esc(a)}</text>'
                     f'<rect x="{left}" y="{y}" width="{w:.1f}" height="{bar}" fill="{_ratio_color(r)}"/>'
                     f'<text x="{left + w + 3:.1f}" y="{y + bar - 3}" font-size="10">{r * 100:.0f}%</text>')
     x1 = left + scale
     rows.append(f'<line x1="{x1:.1f}" y1="4" x2="{x1:.1f}" y2="{h - 14}" stroke="#444" stroke-dasharray="3,2"/>'
                 f'<text x="{x1:.1f}" y="{h - 2}" text-anchor="middle" font-size="10">100% of the limit</text>')
     head = f'<div style="font-size:11px">Load ratio |tau| / tau_max{" (" + note + ")" if note else ""}</div>'
-    return (f'{head}<svg class="load-chart" xmlns="http://www.w3.org/2000/svg" width="{width}" height="{h}" '
+    return Html(f'{head}<svg class="load-chart" xmlns="http://www.w3.org/2000/svg" width="{width}" height="{h}" '
             f'viewBox="0 0 {width} {h}">{"".join(rows)}</svg>')
 
 
-def worst_case_markdown(design: Design, result: dict | None, error: str | None, now: Design) -> str:
+def worst_case_markdown(design: Design, result: dict | None, error: str | None, now: Design) -> Md:
     if error:
-        return f"Worst case: could not be sampled ({error})"
+        return Md(f"Worst case: could not be sampled ({esc(error)})")
     if result is None or result.get("max_load_ratio") is None:
-        return "Worst case: no joint axis gives a torque limit (or no collision-free sample)."
+        return Md("Worst case: no joint axis gives a torque limit (or no collision-free sample).")
     stale = "" if (now.modules, now.connections) == (design.modules, design.connections) else \
         " (for the design as it was when you pressed the button)"
     skipped = result.get("n_colliding")
-    pose = ", ".join(f"{a} {np.degrees(v):.0f} deg" for a, v in list(result["pose"].items())[:12])
-    return (f"**Worst case{stale}**: {result['axis']} at {result['max_load_ratio'] * 100:.0f} % of its limit "
+    pose = ", ".join(f"{esc(a)} {np.degrees(v):.0f} deg" for a, v in list(result["pose"].items())[:12])
+    return Md(f"**Worst case{stale}**: {esc(result['axis'])} at {result['max_load_ratio'] * 100:.0f} % of its limit "
             f"({result['torque_nm']:+.3f} N m) over {result['n_evaluated']} poses"
             + (f" ({skipped} colliding ones skipped)" if skipped else "") + f".\n\nPose: {pose}"
             + (" ..." if len(result["pose"]) > 12 else ""))
 
 
-def collisions_markdown(design: Design, contacts, unchecked: tuple[str, ...] = ()) -> str:
+def collisions_markdown(design: Design, contacts, unchecked: tuple[str, ...] = ()) -> Md:
     """The page's collision line: none, or the pairs (deepest first) with depths."""
-    note = f" (not checked: {', '.join(unchecked)}, which give no collision shapes)" if unchecked else ""
+    note = f" (not checked: {', '.join(esc(u) for u in unchecked)}, which give no collision shapes)" if unchecked else ""
     if not contacts:
-        return f"**Collisions**: none{note}"
+        return Md(f"**Collisions**: none{note}")
     lines = [f"**Collisions**: {len(contacts)} pair{'s' if len(contacts) > 1 else ''} interpenetrate{note}"]
     for c in contacts[:COLLISIONS_SHOWN]:
-        lines.append(f"- {c.describe(design)}")
+        lines.append(f"- {esc(c.describe(design))}")
     if len(contacts) > COLLISIONS_SHOWN:
         lines.append(f"- ... and {len(contacts) - COLLISIONS_SHOWN} more")
-    return "\n".join(lines)
+    return Md("\n".join(lines))
 
 
 def _write_value(h, value: float, *, force: bool = False) -> None:
@@ -192,14 +193,14 @@ class ClientPanel:
         # A hidden counter of handled events: test harnesses wait on it to know
         # that the server has finished with what they sent (designer.testing).
         # It reads "building" until the whole panel has been sent.
-        self.ack = gui.add_markdown("building", visible=False)
-        self.status = gui.add_markdown(self._status_text(None))
+        self.ack = add_markdown(gui, Md("building"), visible=False)
+        self.status = add_markdown(gui, self._status_text(None))
         with gui.add_folder("Edit", expand_by_default=True):
             self.undo_btn = gui.add_button("Undo", icon=viser.Icon.ARROW_BACK_UP)
             self.redo_btn = gui.add_button("Redo", icon=viser.Icon.ARROW_FORWARD_UP)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Build", icon=viser.Icon.PUZZLE):
-            self.selection_md = gui.add_markdown("")
+            self.selection_md = add_markdown(gui)
             self.type_dd = gui.add_dropdown("Module type", cat.names, initial_value=cat.names[0])
             self.port_dd = gui.add_dropdown("Its port", self._port_options(cat.names[0]))
             self.twist_dd = gui.add_dropdown("Twist (quarter turns)", TWIST_OPTIONS, initial_value="0")
@@ -213,20 +214,20 @@ class ClientPanel:
         with self._joints_tab:
             self.reset_btn = gui.add_button("Reset pose")
             self.random_btn = gui.add_button("Random pose")
-            self.collisions_md = gui.add_markdown(app.collisions_text())
-            self.joints_md = gui.add_markdown("")
+            self.collisions_md = add_markdown(gui, app.collisions_text())
+            self.joints_md = add_markdown(gui)
         with tabs.add_tab("AIM", icon=viser.Icon.TABLE):
-            self.aim_md = gui.add_markdown("")
+            self.aim_md = add_markdown(gui)
         with tabs.add_tab("Graph", icon=viser.Icon.CHART_DOTS_3):
-            self.graph_html = gui.add_html("")
+            self.graph_html = add_html(gui)
         with tabs.add_tab("Metrics", icon=viser.Icon.CHART_BAR):
-            self.metrics_md = gui.add_markdown("")
+            self.metrics_md = add_markdown(gui)
         with tabs.add_tab("Physics", icon=viser.Icon.WEIGHT):
-            self.physics_md = gui.add_markdown("")
-            self.load_chart = gui.add_html("")
+            self.physics_md = add_markdown(gui)
+            self.load_chart = add_html(gui)
             self.worst_btn = gui.add_button("Worst case over the workspace",
                                             hint=f"Sample {WORST_SAMPLES} collision-free poses for the largest load ratio")
-            self.worst_md = gui.add_markdown("")
+            self.worst_md = add_markdown(gui)
         with tabs.add_tab("Surroundings", icon=viser.Icon.BOX):
             self.env_tab = EnvironmentTab(self, gui)
         with tabs.add_tab("Pose", icon=viser.Icon.HAND_MOVE):
@@ -243,7 +244,7 @@ class ClientPanel:
             names = app.example_names() or ["(none)"]
             self.example_dd = gui.add_dropdown("Example", names, initial_value=names[0])
             self.example_btn = gui.add_button("Open example")
-            self.files_md = gui.add_markdown(app.autosave_note())
+            self.files_md = add_markdown(gui, app.autosave_note())
 
         on = self._on
         on(self.undo_btn, lambda: self._run(lambda: app.session.undo()))
@@ -312,7 +313,7 @@ class ClientPanel:
             self._write_counter()
 
     def _write_counter(self) -> None:
-        self.ack.content = f"ack {self._acks} epoch {self._epoch} mark {self._mark} client {self.client.client_id}"
+        show(self.ack, Md(f"ack {self._acks} epoch {self._epoch} mark {self._mark} client {self.client.client_id}"))
 
     def mark(self) -> int:
         """Bump the page's marker (see DesignerApp.mark_streams); returns it."""
@@ -325,16 +326,18 @@ class ClientPanel:
         """Show a message in this browser: a notification and the status line.
         ``error``: an edit was refused; ``warning``: something went wrong
         around an edit that was made (a view, the autosave)."""
-        self.status.content = self._status_text(text, error or warning)
+        show(self.status, self._status_text(text, error or warning))
         title, color = ("Refused", "red") if error else ("Warning", "yellow") if warning else ("Done", "green")
         self.client.add_notification(title, text, color=color, auto_close_seconds=4.0 if title == "Done" else None,
                                      with_close_button=True)
 
-    def _status_text(self, text: str | None, error: bool = False) -> str:
-        head = "**Modular Designer**"
+    def _status_text(self, text: str | None, error: bool = False) -> Md:
+        """The status line: our head, then the message as text (messages quote
+        what the user typed or a file held: never markup)."""
+        head = Md("**Modular Designer**")
         if not text:
             return head
-        return f"{head}\n\n{'⚠ ' if error else ''}{text}"
+        return Md(f"{head}\n\n{'⚠ ' if error else ''}{esc(text)}")
 
     def _run(self, fn, done: str | None = None) -> bool:
         try:
@@ -403,8 +406,9 @@ class ClientPanel:
         gui = self.client.gui
         with gui.add_modal("Remove module") as modal:
             extra = [x for x in plan if x != m]
-            text = f"Remove **{m}**" + (f" and what would float away with it: **{', '.join(extra)}**?" if extra else "?")
-            gui.add_markdown(text)
+            text = Md(f"Remove **{esc(m)}**" + (f" and what would float away with it: **{esc(', '.join(extra))}**?"
+                                                if extra else "?"))
+            add_markdown(gui, text)
             ok = gui.add_button("Remove", color="red")
             cancel = gui.add_button("Cancel")
         self._modal = modal
@@ -504,13 +508,13 @@ class ClientPanel:
         lines = []
         if self.sel.ports:
             lines.append("Selected port" + ("s: " if len(self.sel.ports) > 1 else ": ") +
-                         ", ".join(f"**{p}**" for p in self.sel.ports))
+                         ", ".join(f"**{esc(p)}**" for p in self.sel.ports))
         if self.sel.module:
-            lines.append(f"Selected module: **{self.sel.module}** ({d.module(self.sel.module).type})")
+            lines.append(f"Selected module: **{esc(self.sel.module)}** ({esc(d.module(self.sel.module).type)})")
         if not lines:
             lines.append("Nothing selected: click a green port marker to attach there, or a module to select it."
                          if d.modules else "The design is empty: pick a module type and press *Place as new molecule*.")
-        self.selection_md.content = "\n\n".join(lines)
+        show(self.selection_md, Md("\n\n".join(lines)))
         for h in self._sel_nodes:
             h.remove()
         self._sel_nodes = []
@@ -534,12 +538,13 @@ class ClientPanel:
             if structure:
                 aim = s.aim()
                 if len(aim.link_labels) == 0:
-                    self.aim_md.content = "*empty design*"
+                    show(self.aim_md, Md("*empty design*"))
                 elif len(aim.link_labels) <= AIM_TABLE_MAX_LINKS:
-                    self.aim_md.content = f"**AIM** ({len(aim.link_labels)} links x {len(aim.joint_labels)} joints)\n\n" + aim.to_markdown()
+                    show(self.aim_md, Md(f"**AIM** ({len(aim.link_labels)} links x {len(aim.joint_labels)} joints)\n\n"
+                                         + aim.to_markdown(cell)))
                 else:
-                    self.aim_md.content = (f"**AIM**: {len(aim.link_labels)} x {len(aim.joint_labels)}, too large to show "
-                                           "as a table here; download it as AIM JSON from the Files tab.")
+                    show(self.aim_md, Md(f"**AIM**: {len(aim.link_labels)} x {len(aim.joint_labels)}, too large to show "
+                                         "as a table here; download it as AIM JSON from the Files tab."))
                 views = self.app.derived_views(d)
                 if views is not None:
                     self.show_derived(*views)
@@ -593,11 +598,12 @@ class ClientPanel:
                     h.label = label
             self._slider_sig[m.id] = sig
         self._key_of_axis = {lay.axis_slices[mid].start + k: (mid, k) for (mid, k) in self._sliders}
-        self.joints_md.content = (f"{len(self._sliders)} joint axes, in degrees." if self._sliders else "No joint axes.")
+        text = f"{len(self._sliders)} joint axes, in degrees." if self._sliders else "No joint axes."
         loops = [c for c in self.app.session_model().chords if not c.rigid]
         if loops:
-            self.joints_md.content += (" This design has a closed chain: moving a slider holds that axis and the "
-                                       "other loop axes follow so the loop stays closed.")
+            text += (" This design has a closed chain: moving a slider holds that axis and the "
+                     "other loop axes follow so the loop stays closed.")
+        show(self.joints_md, Md(text))
 
     def _bind_slider(self, h, key: tuple[str, int]) -> None:
         app, cid = self.app, self.client.client_id
@@ -642,19 +648,15 @@ class ClientPanel:
             if abs(h.value - v) > 1e-6 and not pending(cid, key):
                 _write_value(h, v)
 
-    def show_derived(self, metrics_text: str, graph: str) -> None:
+    def show_derived(self, metrics_text: Md, graph: Html) -> None:
         with self._lock:
-            if self.metrics_md.content != metrics_text:
-                self.metrics_md.content = metrics_text
-            if self.graph_html.content != graph:
-                self.graph_html.content = graph
+            show(self.metrics_md, metrics_text)
+            show(self.graph_html, graph)
 
-    def show_physics(self, text: str, chart: str) -> None:
+    def show_physics(self, text: Md, chart: Html) -> None:
         with self._lock:
-            if self.physics_md.content != text:
-                self.physics_md.content = text
-            if self.load_chart.content != chart:
-                self.load_chart.content = chart
+            show(self.physics_md, text)
+            show(self.load_chart, chart)
 
     def _start_worst_case(self) -> None:
         """Sample the workspace for the worst load in the background; the page
@@ -666,7 +668,7 @@ class ClientPanel:
 
         design = self.app.session.design
         self._worst_running = True
-        self.worst_md.content = f"Sampling {WORST_SAMPLES} collision-free poses..."
+        show(self.worst_md, Md(f"Sampling {WORST_SAMPLES} collision-free poses..."))
         app, cid = self.app, self.client.client_id
 
         def work():
@@ -681,7 +683,7 @@ class ClientPanel:
 
     def _show_worst_case(self, design, result, err) -> None:
         self._worst_running = False
-        self.worst_md.content = worst_case_markdown(design, result, err, self.app.session.design)
+        show(self.worst_md, worst_case_markdown(design, result, err, self.app.session.design))
 
     def show_environment(self) -> None:
         with self._lock:
@@ -691,10 +693,9 @@ class ClientPanel:
         with self._lock:
             self.explore_tab.show()
 
-    def show_collisions(self, text: str) -> None:
+    def show_collisions(self, text: Md) -> None:
         with self._lock:
-            if self.collisions_md.content != text:
-                self.collisions_md.content = text
+            show(self.collisions_md, text)
 
     def echo_slider(self, key: tuple[str, int]) -> None:
         """Send the design's value of slider ``key`` to this page even if the

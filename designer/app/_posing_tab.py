@@ -46,6 +46,7 @@ import viser.transforms as vtf
 from ..core import DesignerError, LinkRef, _se3, model_of, solve_closure, tol
 from ..core._ik import _closure_rows, moving_axes, solve_ik
 from ._events import PageEvent
+from ._markup import Md, add_markdown, esc, show
 
 if TYPE_CHECKING:
     from ._panel import ClientPanel
@@ -62,6 +63,7 @@ BISECTIONS = 8
 REACHED_MM = 0.0101  # the solver's 1e-5 m, as the page shows it
 REACHED_DEG = 0.0058  # the solver's 1e-4 rad
 POINT_SIZE = 0.004
+STALE_NOTE = Md("\n\n*Sampled before the surroundings changed: sample again.*")
 # viridis, low to high
 _STOPS = np.array([(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], dtype=float)
 
@@ -190,16 +192,16 @@ class PosingTab:
         self._ws_job = None  # the structure being sampled
         self._ws_cloud = None
         self._ws_for = None  # (structure, ref, env) the cloud shows
-        self._ws_text = ""
-        self.tool_md = gui.add_markdown("**Tool**: choose an end-effector and show its handle, then drag it "
-                                        "in the 3-D view.")
+        self._ws_text = Md("")
+        self.tool_md = add_markdown(gui, Md("**Tool**: choose an end-effector and show its handle, then drag it "
+                                            "in the 3-D view."))
         self.tool_dd = gui.add_dropdown("End-effector", (NO_TOOL,), initial_value=NO_TOOL)
         self.handle_cb = gui.add_checkbox("Show the tool handle", False,
                                           hint="A handle at the end-effector: drag it and the joints follow (IK)")
         self.position_cb = gui.add_checkbox("Position only", False,
                                             hint="Match only the tool's position (set when the axes that move it "
                                                  "give fewer than 6 degrees of freedom)")
-        self.ws_md = gui.add_markdown("**Workspace**: not sampled.")
+        self.ws_md = add_markdown(gui, Md("**Workspace**: not sampled."))
         self.samples_n = gui.add_number("Workspace samples", DEFAULT_SAMPLES, min=100, max=MAX_SAMPLES, step=100)
         self.sample_btn = gui.add_button("Sample the workspace",
                                          hint="Sample the end-effector's reachable positions (collision-free)")
@@ -223,8 +225,8 @@ class PosingTab:
         if self._ws_for is not None:
             if self._ws_for[0] != _structure(d):
                 self.clear_workspace("cleared: the design changed.")
-            elif self._ws_for[2] != d.env and not self.ws_md.content.endswith("sample again.*"):
-                self.ws_md.content = self._ws_text + "\n\n*Sampled before the surroundings changed: sample again.*"
+            elif self._ws_for[2] != d.env and not self.ws_md.content.endswith(STALE_NOTE):
+                show(self.ws_md, self._ws_text + STALE_NOTE)
         self._place_handle(d)
 
     def _sync_tools(self, d) -> None:
@@ -254,9 +256,9 @@ class PosingTab:
         if self.position_cb.value != po:
             self.position_cb.value = po
         n = moving_axes(model, link)[0].size
-        self.tool_md.content = (f"**Tool** {tool_label(d, self.ref)}: {dof} degree{'s' if dof != 1 else ''} of freedom "
-                                f"from {n} ax{'es' if n != 1 else 'is'}" + ("; its position only" if po else "")
-                                + ". Show its handle and drag it in the 3-D view.")
+        show(self.tool_md, Md(f"**Tool** {esc(tool_label(d, self.ref))}: {dof} degree{'s' if dof != 1 else ''} of "
+                              f"freedom from {n} ax{'es' if n != 1 else 'is'}" + ("; its position only" if po else "")
+                              + ". Show its handle and drag it in the 3-D view."))
 
     def _choose(self) -> None:
         ref = self._options.get(self.tool_dd.value)
@@ -349,7 +351,7 @@ class PosingTab:
                     self._stepped = True
                 except DesignerError as e:
                     error = str(e)
-            self.tool_md.content = self._status(d, step, error)
+            show(self.tool_md, self._status(d, step, error))
         finally:
             if phase == "end":
                 self._place_handle(s.design, force=True)
@@ -423,8 +425,8 @@ class PosingTab:
         return {"q": q, "free": free, "distance_m": dist, "angle_rad": ang, "position_only": position_only,
                 "blocked": blocked, "ik": r}
 
-    def _status(self, d, step: dict, error: str | None) -> str:
-        head = f"**Tool** {tool_label(d, self.ref)}"
+    def _status(self, d, step: dict, error: str | None) -> Md:
+        head = f"**Tool** {esc(tool_label(d, self.ref))}"
         mm, deg = step["distance_m"] * 1000.0, float(np.degrees(step["angle_rad"]))
         po = step["position_only"]
         if mm <= REACHED_MM and (po or deg <= REACHED_DEG):
@@ -432,20 +434,20 @@ class PosingTab:
         else:
             text = f"{head}: out of reach by {mm:.2f} mm" + (" (position only)" if po else f", {deg:.2f} deg")
             if step["blocked"]:
-                text += f"; stopped before a collision ({step['blocked']})"
+                text += f"; stopped before a collision ({esc(step['blocked'])})"
         if error:
-            text += f"\n\n⚠ {error}"
-        return text
+            text += f"\n\n⚠ {esc(error)}"
+        return Md(text)
 
     # --------------------------------------------------------- workspace
-    def clear_workspace(self, why: str = "not sampled.") -> None:
+    def clear_workspace(self, why: str | Md = "not sampled.") -> None:
         self._ws_gen += 1  # a sampling under way stops at its next batch, and is not shown
         self._ws_running = False
         self._ws_for = None
         if self._ws_cloud is not None:
             self._ws_cloud.remove()
             self._ws_cloud = None
-        self.ws_md.content = f"**Workspace**: {why}"
+        show(self.ws_md, Md("**Workspace**: ") + why)
 
     def _start_sampling(self) -> None:
         if self._ws_running:
@@ -457,7 +459,7 @@ class PosingTab:
             self.panel.message("choose an end-effector first (the design has none)", error=True)
             return
         n = int(min(MAX_SAMPLES, max(1, round(float(self.samples_n.value)))))
-        self.clear_workspace(f"of {tool_label(d, ref)}: sampling 0 / {n} ...")
+        self.clear_workspace(Md(f"of {esc(tool_label(d, ref))}: sampling 0 / {n} ..."))
         gen = self._ws_gen
         self._ws_running = True
         self._ws_job = _structure(d)
@@ -492,7 +494,7 @@ class PosingTab:
 
     def _show_progress(self, gen: int, label: str, done: int, total: int) -> None:
         if gen == self._ws_gen and self._ws_running and self.app.panel(self.panel.client.client_id) is self.panel:
-            self.ws_md.content = f"**Workspace** of {label}: sampling {done} / {total} ..."
+            show(self.ws_md, Md(f"**Workspace** of {esc(label)}: sampling {done} / {total} ..."))
 
     def _show_workspace(self, gen: int, d, ref: LinkRef, result) -> None:
         if gen != self._ws_gen or self.app.panel(self.panel.client.client_id) is not self.panel:
@@ -501,11 +503,11 @@ class PosingTab:
         if isinstance(result, _Cancelled):
             return
         if isinstance(result, Exception):
-            self.ws_md.content = f"**Workspace**: could not be sampled ({type(result).__name__}: {result})"
+            show(self.ws_md, Md(f"**Workspace**: could not be sampled ({esc(type(result).__name__)}: {esc(result)})"))
             return
         now = self.app.session.design
         if _structure(now) != _structure(d) or ref != self.ref:
-            self.ws_md.content = "**Workspace**: cleared: the design changed."
+            show(self.ws_md, Md("**Workspace**: cleared: the design changed."))
             return
         ws, manip = result
         colors = colormap(manip) if ws.n_points else np.zeros((0, 3), dtype=np.uint8)
@@ -518,16 +520,14 @@ class PosingTab:
         vol_text = "unknown (no convex hull: scipy is missing)" if vol is None else f"{vol * 1e6:.1f} cm^3"
         dropped = f" ({ws.n_colliding} colliding dropped)" if ws.n_colliding is not None else \
             " (not checked for collisions: the design has no collision shapes)"
-        lines = [f"**Workspace** of {tool_label(d, ref)}: {ws.n_points} points from {ws.n_samples} samples{dropped}, "
+        lines = [f"**Workspace** of {esc(tool_label(d, ref))}: {ws.n_points} points from {ws.n_samples} samples{dropped}, "
                  f"hull volume {vol_text}."]
         if ws.n_points:
             lines.append(f"Colour: manipulability of the tool's position over {len(ws.sampled_axes)} sampled axes, "
                          f"dark blue (low) to yellow (high, {float(manip.max()):.3g})."
                          + (" Loop axes held at their current values." if ws.loops == "hold" else ""))
-        self._ws_text = "\n\n".join(lines)
-        self.ws_md.content = self._ws_text
-        if d.env != now.env:
-            self.ws_md.content += "\n\n*Sampled before the surroundings changed: sample again.*"
+        self._ws_text = Md("\n\n".join(lines))
+        show(self.ws_md, self._ws_text + (STALE_NOTE if d.env != now.env else Md("")))
 
 
 def parse_tool_status(text: str) -> dict:

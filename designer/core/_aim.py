@@ -12,7 +12,7 @@ from __future__ import annotations
 import itertools
 from collections import Counter, deque
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Callable, Literal
 
 import networkx as nx
 import numpy as np
@@ -62,14 +62,16 @@ class AIM:
             lines.append("AIM = " + fmt(row) + "  " + label if i == len(table) // 2 else "      " + fmt(row) + "  " + label)
         return "\n".join(l.rstrip() for l in lines)
 
-    def to_markdown(self) -> str:
-        head = "| | " + " | ".join(self.joint_labels) + " | type |"
+    def to_markdown(self, cell: Callable[[str], str] = str) -> str:
+        """The matrix as a markdown table; ``cell`` escapes each label and type
+        (the page passes its escaping: link types and labels come from files)."""
+        head = "| | " + " | ".join(cell(x) for x in self.joint_labels) + " | type |"
         sep = "|---" * (len(self.joint_labels) + 2) + "|"
         rows = [
-            f"| **{lab}** | " + " | ".join(str(int(v)) for v in row) + f" | {t} |"
+            f"| **{cell(lab)}** | " + " | ".join(str(int(v)) for v in row) + f" | {cell(t)} |"
             for lab, row, t in zip(self.link_labels, self.matrix, self.link_types)
         ]
-        rows.append("| **type** | " + " | ".join(self.joint_types) + " | 0 |")
+        rows.append("| **type** | " + " | ".join(cell(x) for x in self.joint_types) + " | 0 |")
         return "\n".join([head, sep, *rows])
 
 

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from ..app._markup import shown_text
 from ..core import Design
 from ._client import ViserTestClient
 
@@ -75,7 +76,7 @@ def parse_aim_markdown(md: str) -> PageAim:
     rows = [l for l in md.splitlines() if l.startswith("|")]
     if len(rows) < 3:
         raise LookupError("no AIM table on the page")
-    cells = [[c.strip() for c in r.strip().strip("|").split("|")] for r in rows]
+    cells = [[shown_text(c.strip()) for c in _CELL_SPLIT.split(r.strip()[1:-1])] for r in rows]
     head = cells[0][1:-1]
     body = [r for r in cells[2:] if r[0] != "**type**"]
     types_row = next(r for r in cells[2:] if r[0] == "**type**")
@@ -91,10 +92,14 @@ def parse_aim_markdown(md: str) -> PageAim:
 def parse_metrics_markdown(md: str) -> dict[str, str]:
     out = {}
     for line in md.splitlines():
-        m = re.match(r"^\|\s*([a-z_]+)\s*\|\s*(.*?)\s*\|$", line)
+        m = re.match(r"^\|\s*([a-z\\_]+)\s*\|\s*(.*?)\s*\|$", line)
         if m and m.group(1) != "metric":
-            out[m.group(1)] = m.group(2)
+            out[shown_text(m.group(1))] = shown_text(m.group(2))
     return out
+
+
+# A table row's cells: split at '|' but not at an escaped '\|'.
+_CELL_SPLIT = re.compile(r"(?<!\\)\|")
 
 
 class DesignerPage:
@@ -115,6 +120,12 @@ class DesignerPage:
             if md.startswith(prefix):
                 return md
         return None
+
+    def _text_starting(self, prefix: str) -> str | None:
+        """What a reader sees of the markdown starting with ``prefix`` (values
+        the page escaped read as they were; its own ``**`` marks stay)."""
+        md = self._md_starting(prefix)
+        return None if md is None else shown_text(md)
 
     def _aim_md(self) -> str | None:
         return self._md_starting("**AIM**") or self._md_starting("*empty design*")
@@ -152,12 +163,12 @@ class DesignerPage:
         return self.client.wait_for(find, timeout=self.timeout)
 
     def status(self) -> str:
-        return self._md_starting("**Modular Designer**") or ""
+        return self._text_starting("**Modular Designer**") or ""
 
     def selection_text(self) -> str:
         for md in self.client.markdown_contents():
             if md.startswith("Selected") or md.startswith("Nothing selected") or md.startswith("The design is empty"):
-                return md
+                return shown_text(md)
         return ""
 
     def messages(self) -> list[str]:
@@ -431,7 +442,7 @@ class DesignerPage:
     # ---------------------------------------------------------- explore
     def explore_status(self) -> str:
         """The Explore tab's status (task, progress, what happened last)."""
-        return self._md_starting("**Explore**") or ""
+        return self._text_starting("**Explore**") or ""
 
     def explore_task(self, name: str) -> None:
         """Load one of the offered example tasks."""
@@ -498,8 +509,9 @@ class DesignerPage:
         if md is None:
             return []
         lines = [ln for ln in md.splitlines() if ln.startswith("|")]
-        head = [h.strip() for h in lines[0].strip("|").split("|")]
-        return [dict(zip(head, (c.strip() for c in ln.strip("|").split("|")))) for ln in lines[2:]]
+        head = [shown_text(h.strip()) for h in _CELL_SPLIT.split(lines[0].strip()[1:-1])]
+        return [dict(zip(head, (shown_text(c.strip()) for c in _CELL_SPLIT.split(ln.strip()[1:-1]))))
+                for ln in lines[2:]]
 
     def open_result(self, rank: int, target: str | None = None, *, expect_refusal: bool = False) -> str | None:
         """Open search result ``rank`` as the design (posed at ``target``, default the first it reaches)."""
@@ -551,7 +563,7 @@ class DesignerPage:
         ``angle_deg`` (None in position-only mode), ``position_only``, ``text``."""
         from ..app._posing_tab import parse_tool_status
 
-        return parse_tool_status(self._md_starting("**Tool**") or "")
+        return parse_tool_status(self._text_starting("**Tool**") or "")
 
     def drag_tool(self, link_label: str, T_world_targets, *, position_only: bool | None = None,
                   settle: bool = True) -> dict[str, Any] | None:
@@ -603,7 +615,7 @@ class DesignerPage:
         (``cloud_points`` (n, 3) and ``cloud_colors`` (n, 3), or None)."""
         from ..app._posing_tab import parse_workspace_summary
 
-        out = parse_workspace_summary(self._md_starting("**Workspace**") or "")
+        out = parse_workspace_summary(self._text_starting("**Workspace**") or "")
         name = "/posing/workspace"
         if self.client.has_scene_node(name):
             props = self.client.scene_node(name).props
