@@ -56,7 +56,11 @@ import designer  # noqa: E402
 
 assert Path(designer.__file__).resolve().is_relative_to(SRC), f"designer imported from {designer.__file__}, not {SRC}"
 from designer.core import Design, compile_design, model_of  # noqa: E402
-from designer.core._jacobian import space_jacobian  # noqa: E402
+
+try:  # noqa: E402
+    from designer.kinematics import space_jacobian
+except ImportError:  # the "before" tree (commit BEFORE) had designer.core only
+    from designer.core._jacobian import space_jacobian
 
 try:
     import pinocchio as pin
@@ -142,7 +146,10 @@ def bench_design(name: str, d: Design, batch: int, min_time: float) -> dict:
     row["poses"] = model.fk(q)
 
     if pin is not None:
-        from designer.core._urdf import export_urdf
+        try:
+            from designer.formats import export_urdf
+        except ImportError:  # the "before" tree
+            from designer.core._urdf import export_urdf
 
         xml = export_urdf(d).xml
         row["pin_build_ms"] = best_per_call(lambda: pin.buildModelFromXML(xml), min_time, repeat=3) * 1e3
@@ -222,7 +229,10 @@ import time
 t0 = time.perf_counter()
 import numpy as np
 from designer.core import Design, model_of
-from designer.core._jacobian import space_jacobian
+try:
+    from designer.kinematics import space_jacobian
+except ImportError:  # a tree from before designer.kinematics
+    from designer.core._jacobian import space_jacobian
 t1 = time.perf_counter()
 d = Design().place("robmat")
 for _ in range(7):

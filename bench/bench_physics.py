@@ -2,7 +2,7 @@
 a structural edit costs (issue 8).
 
 For binary trees (and chains) of N RobMAT modules this times, with
-``designer.core._collision``:
+``designer.physics._collision``:
 
 * compile: building the collision model (shapes into fcl's broadphase), once
   per structural edit;
@@ -12,7 +12,7 @@ For binary trees (and chains) of N RobMAT modules this times, with
 * random pose: ``contacts`` and ``any_contact`` at random poses (all links move);
 * clearance: ``min_clearance`` at home pose;
 * statics: ``gravity_torques`` at one pose and ``worst_load`` over 2000 samples
-  (when designer.core._statics exists).
+  (when designer.physics._statics exists).
 
 Run from the repository root::
 
@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 from designer.core import Design, model_of
-from designer.core._collision import CollisionModel
+from designer.physics import CollisionModel
 
 
 def tree(n: int) -> Design:
@@ -94,7 +94,7 @@ def bench(name: str, d: Design, rng: np.random.Generator) -> list[str]:
     row = [name, str(model.n_links), str(len(cm._objects)), f"{compile_ms:.1f}", f"{root_ms:.2f}", f"{leaf_ms:.2f}",
            f"{rand_ms:.2f}", f"{any_ms:.2f}", f"{clear_ms:.1f}"]
     try:
-        from designer.core import _statics
+        from designer.physics import _statics
     except ImportError:
         row += ["-", "-"]
     else:

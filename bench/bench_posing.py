@@ -38,10 +38,9 @@ sys.path.insert(0, str(ROOT))
 
 from designer.app._posing_tab import END_ITERATIONS, STEP_ITERATIONS, end_effectors  # noqa: E402
 from designer.core import Design, load, model_of  # noqa: E402
-from designer.core._collision import collision_model_of  # noqa: E402
-from designer.core._ik import solve_ik  # noqa: E402
-from designer.core._workspace import sample_workspace  # noqa: E402
 from designer.examples import fig4_chain  # noqa: E402
+from designer.motion import sample_workspace, solve_ik
+from designer.physics import collision_model_of
 from designer.testing import DesignerHarness  # noqa: E402
 
 STEPS = 20

@@ -27,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from .core import DesignerError
+from .model import DesignerError
 
 DESIGN_FORMAT = "modular-designer/design"
 HISTORY_KEEP = 20

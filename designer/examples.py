@@ -9,15 +9,15 @@ from __future__ import annotations
 from pathlib import Path
 
 from ._resources import EXAMPLES_DIR
-from .core import (
-    Design,
+from .formats import (
     aim_document,
     design_document,
     design_from_aim_data,
     dumps,
+    load,
     paper_fig3b_aim,
 )
-from .core._io import load
+from .model import Design
 
 
 def fig3b_ring(module_type: str = "robmat") -> Design:
@@ -100,7 +100,7 @@ EXAMPLES = {
 def default_design() -> Design:
     """The design the designer opens on: the paper's Fig. 3(b) ring, standing
     on a floor (a new design has one: the plane under its root module)."""
-    from .core._environment import new_design_environment
+    from .model import new_design_environment
 
     return fig3b_ring().with_environment(new_design_environment())
 

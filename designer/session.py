@@ -26,25 +26,22 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ._autosave import AutosaveFile
-from .core import (
+from .formats import aim_document, design_document, dumps, load
+from .graph import build_aim, metrics
+from .model import (
     Catalog,
     CatalogError,
     Design,
     DesignerError,
     EditError,
+    FileFormatError,
+    MeshLibrary,
     PortRef,
-    aim_document,
-    build_aim,
     builtin_catalog,
-    design_document,
-    dumps,
-    load,
-    metrics,
+    default_mesh_library,
     model_of,
 )
-from .core._edits import attach_checked, connect_checked
-from .core._errors import FileFormatError
-from .core._meshes import MeshLibrary, default_mesh_library
+from .physics import attach_checked, connect_checked
 
 DEFAULT_AUTOSAVE = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local" / "state")) / "modular-designer" / "autosave.json"
 
@@ -393,7 +390,7 @@ class Session:
         return dumps(aim_document(self._design, title=self.title))
 
     def urdf(self) -> str:
-        from .core._urdf import export_urdf
+        from .formats import export_urdf
 
         return export_urdf(self._design).xml
 

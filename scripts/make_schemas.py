@@ -3,7 +3,7 @@
 import json
 from pathlib import Path
 
-from designer.core._schema import json_schemas
+from designer._schemas import json_schemas
 
 if __name__ == "__main__":
     folder = Path(__file__).resolve().parent.parent / "schemas"

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 
+from designer._schemas import json_schemas
 from designer.core import (
     Design,
     FileFormatError,
@@ -20,7 +21,6 @@ from designer.core import (
     load,
     paper_fig3b_aim,
 )
-from designer.core._schema import json_schemas
 from designer.examples import example_files, fig3b_ring
 
 from .strategies import tree_designs

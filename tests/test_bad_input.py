@@ -33,8 +33,8 @@ from designer.core import (
     parse_module_type,
     tol,
 )
-from designer.core._limits import limits
 from designer.examples import fig3b_ring
+from designer.model import limits
 
 ROOT = Path(__file__).resolve().parent.parent
 EX = ROOT / "examples"

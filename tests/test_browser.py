@@ -163,8 +163,8 @@ def _free_motion(design, label: str, rng) -> np.ndarray:
     """Joint values near the design's that move link ``label`` and collide
     nowhere along the way (so a drag there is not stopped by a collision)."""
     from designer.core import model_of
-    from designer.core._collision import collision_model_of
-    from designer.core._ik import moving_axes
+    from designer.motion._ik import moving_axes
+    from designer.physics import collision_model_of
 
     model = model_of(design)
     cm = collision_model_of(design)
@@ -200,7 +200,7 @@ JS_LOCAL_POSE = """(name) => {
 
 
 def browser_handle_pose(page, name: str) -> np.ndarray:
-    from designer.testing._client import _pose_matrix
+    from designer.testing._mirror import _pose_matrix
 
     m = page.evaluate(JS_LOCAL_POSE, name)
     assert m is not None, f"{name} is not in the browser's scene"

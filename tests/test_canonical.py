@@ -22,9 +22,13 @@ from designer.core import (
     model_of,
     parse_module_type,
 )
-from designer.core._canonical import canonical_design, canonical_form, same_robot
-from designer.core._design import Connection, Module, PortRef
-from designer.core._symmetry import symmetry_group
+from designer.explore import (
+    canonical_design,
+    canonical_form,
+    same_robot,
+    symmetry_group,
+)
+from designer.model import Connection, Module, PortRef
 
 from .strategies import loop_design, tree_designs
 

@@ -11,7 +11,7 @@ from designer.core import (
     load_catalog_file,
     parse_module_type,
 )
-from designer.core._se3 import twist_from_point
+from designer.geometry._se3 import twist_from_point
 
 L, W = 0.12, 0.05
 H_E0 = np.array([[0, 0, 1, L / 2], [0, -1, 0, 0], [1, 0, 0, L / 2], [0, 0, 0, 1]])

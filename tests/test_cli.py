@@ -87,7 +87,7 @@ def test_more_bad_input_without_traceback(tmp_path):
     code, _, err = run("import-aim", EX / "fig4_two_chain.json", "-o", tmp_path / "x.json")
     assert code == 2 and "an AIM JSON file" in err
     cat = tmp_path / "cat.json"
-    t = json.loads((ROOT / "designer" / "core" / "catalog" / "tool.json").read_text())
+    t = json.loads((ROOT / "designer" / "model" / "catalog" / "tool.json").read_text())
     t["name"], t["parameters"]["w"] = "zero", "1/0"
     cat.write_text(json.dumps(t))
     code, _, err = run("validate", EX / "fig4_two_chain.json", "--catalog", cat)

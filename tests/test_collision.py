@@ -9,11 +9,16 @@ import pytest
 import trimesh
 
 from designer.core import Design, LinkRef, load, model_of
-from designer.core._collision import collision_model_of, collisions
-from designer.core._edits import CollisionError, attach_checked, connect_checked
-from designer.core._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
-from designer.core._tolerance import tol
 from designer.examples import EXAMPLES, fig4_chain
+from designer.geometry import tol
+from designer.model._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+from designer.physics import (
+    CollisionError,
+    attach_checked,
+    collision_model_of,
+    collisions,
+    connect_checked,
+)
 from designer.session import Session
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -238,9 +243,9 @@ def test_the_attach_check_of_the_new_module_alone_agrees_with_full_queries():
     """An attach is checked with the new module's shapes against the old
     design only; at random poses and attaches it finds exactly the pairs two
     full queries (before, after) differ by."""
-    from designer.core._collision import new_contacts, new_module_contacts
-    from designer.core._errors import EditError
     from designer.examples import fig5_platforms
+    from designer.model import EditError
+    from designer.physics._collision import new_contacts, new_module_contacts
 
     rng = np.random.default_rng(11)
     checked = found = 0

@@ -20,10 +20,15 @@ import pytest
 from networkx.algorithms import isomorphism as iso
 
 from designer.core import builtin_catalog, load
-from designer.core._canonical import Assembly, assembly_form, canonical_form
-from designer.core._collision import collisions
-from designer.core._enumerate import assembly_design, count_robots, enumerate_robots
-from designer.core._symmetry import symmetry_group
+from designer.explore import (
+    canonical_form,
+    count_robots,
+    enumerate_robots,
+    symmetry_group,
+)
+from designer.explore._canonical import Assembly, assembly_form
+from designer.explore._enumerate import assembly_design
+from designer.physics import collisions
 
 from .test_canonical import cube, gendered_types, test_catalog, tile, tool_auto
 

@@ -15,9 +15,9 @@ from designer.core import (
     model_of,
     sample_workspace,
 )
-from designer.core._collision import collision_model_of, collisions
-from designer.core._environment import Environment, Obstacle, ObstacleRef
 from designer.examples import fig4_chain
+from designer.model import Environment, Obstacle, ObstacleRef
+from designer.physics import collision_model_of, collisions
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -39,7 +39,7 @@ def test_old_files_have_no_floor_and_a_new_floor_sits_under_the_root_module():
 
 
 def test_the_six_chain_at_a_random_pose_reports_its_floor_contacts_by_link():
-    from designer.core._meshes import default_mesh_library
+    from designer.model import default_mesh_library
 
     d = load(ROOT / "examples" / "fig4_six_chain.json").set_floor("auto")
     lim = d.axis_limits()
@@ -127,7 +127,7 @@ def test_obstacle_edits_refuse_what_cannot_be():
 def test_mujoco_loads_the_exported_floor_and_obstacles_and_feels_them(tmp_path):
     import mujoco
 
-    from designer.core._mjcf import export_mjcf
+    from designer.formats import export_mjcf
 
     wall = box("wall", (0.02, 0.6, 0.6), (0.16, 0.0, 0.2), 0.2)
     d = fig4_chain(1).set_floor("auto").add_obstacle(wall)
@@ -169,7 +169,7 @@ def mesh_obstacle(name, file, at):
 def test_a_mesh_obstacle_collides_as_its_convex_hull_and_is_refused_outside_the_trusted_folders(tmp_path):
     import trimesh
 
-    from designer.core._meshes import default_mesh_library
+    from designer.model import default_mesh_library
     from designer.session import Session
 
     # A platform's mesh centred on m1's end prism: that link collides with it; far off, nothing does.

@@ -27,8 +27,7 @@ from designer.core import (
     load,
     model_of,
 )
-from designer.core._canonical import canonical_hash
-from designer.explore import parse_task, rank_key
+from designer.explore import canonical_hash, parse_task, rank_key
 from designer.testing import DesignerHarness
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -5,8 +5,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from designer.core import Design, LinkRef, builtin_catalog, model_of
-from designer.core._se3 import DOCK, exp_twist, inv, is_rigid
 from designer.examples import fig3b_ring
+from designer.geometry._se3 import DOCK, exp_twist, inv, is_rigid
 
 from .strategies import tree_designs
 
@@ -76,7 +76,7 @@ def test_batched_equals_one_at_a_time(d, seed):
 @given(tree_designs(max_modules=8))
 def test_docked_ports_meet(d):
     """Every connection's two port frames face each other (D, twist) after FK."""
-    from designer.core._se3 import rot_z_quarter
+    from designer.geometry._se3 import rot_z_quarter
 
     model = model_of(d)
     P = model.fk(d.q_vector())
@@ -90,7 +90,7 @@ def test_docked_ports_meet(d):
 def test_any_module_can_be_root():
     """Re-rooting the Fig. 3(b) ring at another module gives the same relative poses."""
     from designer.core import design_to_dict
-    from designer.core._io import DesignSection, design_from_section
+    from designer.formats._design_file import DesignSection, design_from_section
 
     d = fig3b_ring().set_joint_values({"J1_q1": 0.3, "J8_q2": -0.4})
     sec = design_to_dict(d)

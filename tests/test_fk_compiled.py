@@ -1,4 +1,4 @@
-"""The compiled FK / Jacobian kernels (designer.core._fk_kernels) against an
+"""The compiled FK / Jacobian kernels (designer.kinematics._kernels) against an
 independent reference: the product of scipy's matrix exponentials of the
 twist matrices along the tree. Also prismatic and pitched screw axes,
 batch shapes, dtypes, empty designs, the kernels' sin/cos, and where numba
@@ -27,8 +27,12 @@ from designer.core import (
     model_of,
     parse_module_type,
 )
-from designer.core._jacobian import body_jacobian, point_jacobian, space_jacobian
-from designer.core._kinematics import ShapeError
+from designer.kinematics import (
+    ShapeError,
+    body_jacobian,
+    point_jacobian,
+    space_jacobian,
+)
 
 from .strategies import tree_designs
 from .test_jacobian import fd_body, fd_point, fd_space
@@ -220,7 +224,7 @@ def test_dtypes_float32_int_accepted_complex_refused():
 def test_one_kernel_signature_for_every_kind_of_input():
     """Read-only, strided, Fortran-ordered, float32 input, batches and the
     Jacobian all run the one compiled signature (no second compile)."""
-    from designer.core import _fk_kernels as K
+    from designer.kinematics import _kernels as K
 
     model = model_of(custom_design())
     Q = random_q(model, np.random.default_rng(7), size=(4,))
@@ -257,7 +261,7 @@ def test_non_finite_and_large_joint_values():
 
 
 def test_kernel_sin_cos():
-    from designer.core import _fk_kernels as K
+    from designer.kinematics import _kernels as K
 
     rng = np.random.default_rng(4)
     k = np.arange(-50, 51)
@@ -314,7 +318,7 @@ def test_designer_core_does_not_import_numba():
 
 
 def test_cache_dir_choice():
-    from designer.core._fk_kernels import choose_cache_dir
+    from designer.kinematics._kernels import choose_cache_dir
 
     here = Path("/pkg/designer/core")
     assert choose_cache_dir(here, env={}, writable=lambda p: True) is None  # numba's own: beside the file
@@ -332,11 +336,11 @@ import json, sys, time
 import numpy as np
 t0 = time.perf_counter()
 from designer.core import Design, model_of
-from designer.core import _fk_kernels as K
+from designer.kinematics import _kernels as K
 model = model_of(Design().place("robmat").attach("robmat", 1, ("m1", 4)))
 t1 = time.perf_counter()
 model.fk(np.zeros(6))
-from designer.core._jacobian import space_jacobian
+from designer.kinematics import space_jacobian
 space_jacobian(model, np.zeros(6), 3)
 t2 = time.perf_counter()
 print(json.dumps({"hits": sum(K.walk.stats.cache_hits.values()),

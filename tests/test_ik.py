@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from designer.core import Design, LinkRef, _se3, model_of, solve_closure, tol
-from designer.core._ik import IKResult, moving_axes, solve_ik
+from designer.motion import IKResult, solve_ik
+from designer.motion._ik import moving_axes
 
 from .strategies import loop_design
 

@@ -105,7 +105,7 @@ def test_wheel_in_a_fresh_venv_shows_meshes_examples_and_exports_urdf(scratch):
     want = {f for f in files if f.startswith("designer/")}
     want |= {f"designer/_data/{f}" for f in files if f.split("/")[0] in DATA_FOLDERS}
     assert not want - names, f"missing from the wheel: {sorted(want - names)}"
-    assert any(n.startswith("designer/core/catalog/") and n.endswith(".json") for n in names)
+    assert any(n.startswith("designer/model/catalog/") and n.endswith(".json") for n in names)
     top = {n.split("/")[0] for n in names} - {"designer"}
     assert len(top) == 1 and top.pop().endswith(".dist-info"), sorted({n.split("/")[0] for n in names})
 

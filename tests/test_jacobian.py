@@ -15,7 +15,7 @@ from designer.core import (
     model_of,
     parse_module_type,
 )
-from designer.core._jacobian import (
+from designer.kinematics import (
     body_jacobian,
     geometric_jacobian,
     link_manipulability,

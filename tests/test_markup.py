@@ -157,7 +157,7 @@ def test_every_view_function_escapes_what_it_quotes():
     from types import SimpleNamespace
 
     from designer.app._explore_tab import progress_markdown, results_markdown
-    from designer.app._panel import (
+    from designer.app._views import (
         collisions_markdown,
         load_chart_svg,
         metrics_markdown,

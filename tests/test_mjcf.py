@@ -18,8 +18,9 @@ from hypothesis import strategies as st
 import designer.core as core
 from designer.cli import main
 from designer.core import Design, _se3, builtin_catalog, model_of, parse_module_type
-from designer.core._mjcf import MjcfExportError, export_mjcf, quat_from_matrix
-from designer.core._statics import gravity_torques
+from designer.formats import MjcfExportError, export_mjcf
+from designer.formats._mjcf import quat_from_matrix
+from designer.physics import gravity_torques
 
 from .strategies import loop_design, tree_designs
 
@@ -40,7 +41,7 @@ def mesh_dir(tmp_path_factory) -> Path:
 
 
 def load_mjcf(design: Design, mesh_dir: Path, **kw):
-    from designer.core._meshes import default_mesh_library
+    from designer.model import default_mesh_library
 
     library = default_mesh_library()  # the designer's meshes and the built-in module sets' (IMPROV)
 

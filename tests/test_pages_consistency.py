@@ -11,8 +11,8 @@ import pytest
 
 from designer._resources import MESH_DIR
 from designer.core import builtin_catalog
-from designer.core._meshes import MeshLibrary
 from designer.examples import fig4_chain
+from designer.model import MeshLibrary
 from designer.session import Session
 from designer.testing import DesignerHarness, ViserTestClient
 

@@ -10,10 +10,11 @@ import viser.transforms as vtf
 
 from designer.app._posing_tab import end_effectors, tool_label
 from designer.core import Design, _se3, metrics, model_of
-from designer.core._collision import collision_model_of
-from designer.core._environment import Environment, Floor, Obstacle
-from designer.core._workspace import convex_hull_volume, sample_workspace
 from designer.examples import fig3b_ring, fig4_chain, fig5_platforms
+from designer.model import Environment, Floor, Obstacle
+from designer.motion import sample_workspace
+from designer.motion._workspace import convex_hull_volume
+from designer.physics import collision_model_of
 from designer.testing import DesignerHarness
 
 from .strategies import loop_design

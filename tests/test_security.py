@@ -16,8 +16,8 @@ import pytest
 from designer._resources import MESH_DIR
 from designer.app import AccessPolicy
 from designer.core import CatalogError, DesignerError, builtin_catalog
-from designer.core._meshes import MeshLibrary
 from designer.examples import fig4_chain
+from designer.model import MeshLibrary
 from designer.session import Session
 from designer.testing import ConnectionRefused, DesignerHarness, ViserTestClient
 

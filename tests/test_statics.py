@@ -18,19 +18,21 @@ from hypothesis import strategies as st
 
 import designer.core as core
 from designer.core import Design, builtin_catalog, model_of, parse_module_type
-from designer.core._statics import (
-    STANDARD_GRAVITY,
-    _mass_model,
-    constraint_jacobian,
+from designer.formats import export_urdf
+from designer.physics import (
     gravity_torques,
-    gravity_torques_batch,
-    link_inertial,
     load_ratios,
     statics_summary,
     total_mass,
     worst_load,
 )
-from designer.core._urdf import export_urdf
+from designer.physics._statics import (
+    STANDARD_GRAVITY,
+    _mass_model,
+    constraint_jacobian,
+    gravity_torques_batch,
+    link_inertial,
+)
 
 from .strategies import loop_design, tree_designs
 
@@ -292,7 +294,7 @@ def test_worst_load_holds_the_loop_axes():
 
 def test_worst_load_collision_free_skips_colliding_poses():
     pytest.importorskip("fcl")
-    from designer.core._collision import collision_model_of
+    from designer.physics import collision_model_of
 
     d = arm(3)
     model = model_of(d)

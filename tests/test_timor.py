@@ -30,20 +30,19 @@ from designer.core import (
     model_of,
     parse_module_type,
 )
-from designer.core._collision import CollisionModel, collisions
-from designer.core._meshes import default_mesh_library
-from designer.core._timor import (
+from designer.formats import convert_timor, import_timor
+from designer.formats._timor import (
     IMPROV_ARM,
     IMPROV_CATALOG,
     IMPROV_DIR,
-    convert_timor,
-    import_timor,
     improv_arm,
     improv_arm_document,
     read_timor,
     read_wrl,
     timor_root_pose,
 )
+from designer.model import default_mesh_library
+from designer.physics import CollisionModel, collisions
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data" / "timor"
@@ -203,7 +202,7 @@ def test_revolute_joint_has_the_same_kinematics(small):
     P, C = np.array(j["poseParent"]), np.array(j["poseChild"])
     js = cat["one-joint"].joints[0]
     assert (js.type, js.parent, js.child) == ("r", "r_prox", "r_dist")
-    from designer.core._se3 import exp_twist
+    from designer.geometry._se3 import exp_twist
 
     for q in (-1.9, -0.3, 0.0, 0.7, 2.0):
         assert np.allclose(exp_twist(js.twists[0], q) @ js.home_matrix, P @ joint_motion("revolute", q) @ C, atol=ATOL)
@@ -219,7 +218,7 @@ def test_prismatic_joint_written_from_its_child_is_walked_as_timor_walks_it(smal
     P, C = np.array(j["poseParent"]), np.array(j["poseChild"])
     js = cat["two-joint"].joints[1]
     assert (js.type, js.parent, js.child) == ("p", "w2", "w3")
-    from designer.core._se3 import exp_twist
+    from designer.geometry._se3 import exp_twist
 
     for q in (0.0, 0.01, 0.05):
         assert np.allclose(exp_twist(js.twists[0], q) @ js.home_matrix,
@@ -789,7 +788,7 @@ def test_improv_example_urdf_loads_in_yourdfpy_with_our_poses(tmp_path):
 
 
 def test_improv_catalog_loads_with_the_builtins():
-    from designer.core._timor import improv_catalog
+    from designer.formats import improv_catalog
 
     cat = improv_catalog()
     assert "robmat" in cat and "improv_PB21" in cat

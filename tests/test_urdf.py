@@ -22,10 +22,9 @@ from designer.core import (
     model_of,
     parse_module_type,
 )
-from designer.core._urdf import (
-    UrdfExport,
+from designer.formats import UrdfExport, export_urdf
+from designer.formats._urdf import (
     UrdfExportError,
-    export_urdf,
     mesh_filename_handler,
     rpy_from_matrix,
 )

@@ -13,7 +13,7 @@ import pytest
 import viser
 
 from designer.testing import ViserTestClient, decode_frame, look_at_wxyz
-from designer.testing._client import _wxyz_to_matrix
+from designer.testing._mirror import _wxyz_to_matrix
 
 
 def _wait_until(condition: Callable[[], Any], timeout: float = 5.0) -> Any:

@@ -9,12 +9,8 @@ import pytest
 import trimesh
 
 from designer.core import Design, LinkRef, _se3, builtin_catalog, model_of, tol
-from designer.core._workspace import (
-    Workspace,
-    convex_hull_volume,
-    sample_workspace,
-    write_ply,
-)
+from designer.motion import Workspace, sample_workspace, write_ply
+from designer.motion._workspace import convex_hull_volume
 
 from .strategies import loop_design
 

@@ -19,24 +19,23 @@ import numpy as np
 import viser
 
 from .._resources import EXAMPLES_DIR
-from ..core import Design, DesignerError, FileFormatError, model_of
-from ..core._collision import collision_model_of
-from ..core._meshes import MeshLibrary
 from ..examples import default_design
+from ..model import Design, DesignerError, FileFormatError, MeshLibrary, model_of
+from ..physics import collision_model_of
 from ..session import Change, Session
 from ._events import EventWorker, PageEvent, merge_slider_runs
 from ._explorer import Explorer
 from ._graph_svg import graph_svg
-from ._markup import Html, Md, add_markdown, code, show
 from ._guard import AccessPolicy, guarded_server
-from ._panel import (
-    ClientPanel,
+from ._markup import Html, Md, add_markdown, code, show
+from ._panel import ClientPanel
+from ._scene import SceneView
+from ._views import (
     collisions_markdown,
     load_chart_svg,
     metrics_markdown,
     physics_markdown,
 )
-from ._scene import SceneView
 
 # A browser may close while its panel is being built or refreshed; viser says
 # so for every message it then drops. That is normal for a server.
@@ -230,7 +229,7 @@ class DesignerApp:
         elif "module_click" in ev.extra:
             panel.on_module_click(ev.extra["module_click"])
         elif ev.run is not None:
-            ev.run() if ev.kind == "drag" else panel._run(ev.run)
+            ev.run() if ev.kind == "drag" else panel.run(ev.run)
 
     def _apply_sliders(self, run: list[PageEvent]) -> None:
         """Apply a run of slider moves as one edit: the newest value of each
@@ -263,7 +262,7 @@ class DesignerApp:
                     if mine:
                         panel = self._panels.get(cid)
                         if panel is not None:
-                            panel._run(lambda mine=mine, cid=cid: s.set_joint_values(mine, origin=cid))
+                            panel.run(lambda mine=mine, cid=cid: s.set_joint_values(mine, origin=cid))
         keys: dict[int, set] = defaultdict(set)
         for ev in run:
             keys[ev.client_id].add(ev.key)
@@ -384,8 +383,8 @@ class DesignerApp:
 
     def _update_example_hashes(self) -> None:
         """Canonical hashes of the examples (each read once, again when its file changes)."""
-        from ..core import load
-        from ..core._canonical import canonical_hash
+        from ..explore import canonical_hash
+        from ..formats import load
 
         if not self.examples_dir or not self.examples_dir.is_dir():
             return
@@ -410,7 +409,7 @@ class DesignerApp:
         session = self.session
 
         def compute():
-            from ..core._canonical import canonical_hash
+            from ..explore import canonical_hash
 
             self._update_example_hashes()
             return session.metrics_of(design), graph_svg(design), canonical_hash(design) if design.modules else None
@@ -532,7 +531,7 @@ class DesignerApp:
 
     def physics_views(self, design: Design | None = None, contacts: list | None = None) -> tuple[Md, Html]:
         """(Physics markdown, load chart SVG) of the design at its pose."""
-        from ..core._statics import statics_summary
+        from ..physics import statics_summary
 
         design = design if design is not None else self.session.design
         contacts = contacts if contacts is not None else self._contacts(design)

@@ -9,19 +9,14 @@ panel, callbacks only record events; the app's worker runs these methods.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 import viser
 import viser.transforms as vtf
 
-from ..core import DesignerError
-from ..core._environment import Obstacle
+from ..model import DesignerError, Obstacle
 from ._events import PageEvent
 from ._markup import Md, add_markdown, esc, show
-
-if TYPE_CHECKING:
-    from ._panel import ClientPanel
+from ._page import Page
 
 FLOOR_CHOICES = ("none", "under the root module", "at a height")
 SHAPES = ("box", "cylinder", "sphere", "mesh")
@@ -31,7 +26,7 @@ HANDLE_PREFIX = "/environment_handles"
 
 
 class EnvironmentTab:
-    def __init__(self, panel: "ClientPanel", gui):
+    def __init__(self, panel: Page, gui):
         self.panel = panel
         self.app = panel.app
         self.selected: str | None = None
@@ -49,7 +44,7 @@ class EnvironmentTab:
         self.radius_n = gui.add_number("Radius (m)", 0.05, min=0.001, step=0.005, visible=False)
         self.length_n = gui.add_number("Length (m)", 0.2, min=0.001, step=0.005, visible=False)
         self.remove_btn = gui.add_button("Remove obstacle", color="red", visible=False)
-        on = panel._on
+        on = panel.on
         on(self.floor_dd, self._floor_changed, "on_update")
         on(self.floor_z, self._floor_changed, "on_update")
         on(self.shape_dd, self._shape_changed, "on_update")
@@ -83,7 +78,7 @@ class EnvironmentTab:
         if self.obstacle_dd.value != want:
             self.obstacle_dd.value = want
         self._show_selected(d)
-        from ..core._collision import floor_height
+        from ..physics import floor_height
 
         z = None
         if floor is not None:
@@ -152,8 +147,8 @@ class EnvironmentTab:
         handle.on_update(moved)
 
     # ------------------------------------------------------------ edits
-    def _run(self, fn, done: str | None = None) -> bool:
-        return self.panel._run(fn, done)
+    def run(self, fn, done: str | None = None) -> bool:
+        return self.panel.run(fn, done)
 
     def _floor_changed(self) -> None:
         choice = self.floor_dd.value
@@ -162,7 +157,7 @@ class EnvironmentTab:
         current = self.app.session.design.env.floor
         if (current is None and z is None) or (current is not None and current.z == z):
             return
-        self._run(lambda: self.app.session.set_floor(z))
+        self.run(lambda: self.app.session.set_floor(z))
 
     def _free_name(self, base: str) -> str:
         names = {o.name for o in self.app.session.design.env.obstacles}
@@ -189,13 +184,13 @@ class EnvironmentTab:
             shape = {"type": kind, **DEFAULT_SIZE[kind]}
         # Beside the robot: just past its farthest link origin along +x, standing on the floor.
         if d.modules:
-            from ..core import model_of
+            from ..model import model_of
 
             P = model_of(d).fk(d.q_vector())[:, :3, 3]
             x = float(P[:, 0].max()) + 0.15
         else:
             x = 0.3
-        from ..core._collision import floor_height
+        from ..physics import floor_height
 
         fl = d.env.floor
         z0 = None if fl is None else (fl.z if fl.z != "auto" else floor_height(d, self.app.meshes))
@@ -213,7 +208,7 @@ class EnvironmentTab:
         except ValueError as e:
             self.panel.message(str(e), error=True)
             return
-        if self._run(lambda: self.app.session.add_obstacle(ob), f"added obstacle {name}; drag its handle to move it"):
+        if self.run(lambda: self.app.session.add_obstacle(ob), f"added obstacle {name}; drag its handle to move it"):
             self.selected = name
             self.show()
 
@@ -223,7 +218,7 @@ class EnvironmentTab:
         self._show_selected(self.app.session.design)
 
     def _move(self, name: str, T: np.ndarray) -> None:
-        self._run(lambda: self.app.session.move_obstacle(name, T, origin=self.panel.client.client_id))
+        self.run(lambda: self.app.session.move_obstacle(name, T, origin=self.panel.client.client_id))
 
     def _resize(self) -> None:
         name = self.selected
@@ -249,14 +244,14 @@ class EnvironmentTab:
             self.panel.message(f"obstacle {name}: {e}", error=True)
             self._show_selected(self.app.session.design)
             return
-        self._run(lambda: self.app.session.reshape_obstacle(name, shape))
+        self.run(lambda: self.app.session.reshape_obstacle(name, shape))
 
     def _remove(self) -> None:
         name = self.selected
         if name is None:
             self.panel.message("select an obstacle first", error=True)
             return
-        if self._run(lambda: self.app.session.remove_obstacle(name), f"removed obstacle {name}"):
+        if self.run(lambda: self.app.session.remove_obstacle(name), f"removed obstacle {name}"):
             self.selected = None
             self.show()
 

@@ -15,11 +15,9 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-from ..core import DesignerError
+from ..model import DesignerError
 from ._events import PageEvent
-from ._markup import Md, add_markdown, cell, code, esc, show
 from ._explorer import (
     EDITED,
     describe_types,
@@ -28,9 +26,8 @@ from ._explorer import (
     targets_text,
     task_fields,
 )
-
-if TYPE_CHECKING:
-    from ._panel import ClientPanel
+from ._markup import Md, add_markdown, cell, code, esc, show
+from ._page import Page
 
 RESULTS_SHOWN = 10
 NO_RESULT = "(no results yet)"
@@ -104,7 +101,7 @@ def label_hash(label: str) -> str | None:
 
 
 class ExploreTab:
-    def __init__(self, panel: "ClientPanel", gui):
+    def __init__(self, panel: Page, gui):
         self.panel = panel
         self.app = panel.app
         ex = self.app.explorer
@@ -134,7 +131,7 @@ class ExploreTab:
         self.download_btn = gui.add_button("Download results (JSON lines)", visible=False,
                                            hint="Every record of the last search: hash, design, scores, joint values")
         self.targets_cb = gui.add_checkbox("Show targets in the 3-D view", self.app.targets_shown)
-        on = panel._on
+        on = panel.on
         on(self.task_dd, self._choose_task, "on_update")
         for h in (self.modules_txt, self.max_n, self.twists_dd, self.floor_cb, self.targets_txt, self.result_dd,
                   self.pose_dd):
@@ -238,7 +235,7 @@ class ExploreTab:
         if name in (f"({st.source})", st.source[:-5] if st.source.endswith(".json") else None):
             return
         self._acting = True
-        if self.panel._run(lambda: self.app.explorer.load_example_task(name), f"task {name} loaded"):
+        if self.panel.run(lambda: self.app.explorer.load_example_task(name), f"task {name} loaded"):
             return
         self._acting = False
         self._task_version = -1  # refused: show the current task again
@@ -249,7 +246,7 @@ class ExploreTab:
             self.panel.message("the upload arrived empty", error=True)
             return
         self._acting = True
-        if not self.panel._run(lambda: self.app.explorer.load_task_bytes(f.content, f.name), f"task {f.name} loaded"):
+        if not self.panel.run(lambda: self.app.explorer.load_task_bytes(f.content, f.name), f"task {f.name} loaded"):
             self._acting = False  # refused: nothing changed, and a later change by another page is news
 
     def _start(self) -> None:
@@ -265,7 +262,7 @@ class ExploreTab:
             ex.apply_edits(**self._read_fields(st.task))
             ex.start()
 
-        if not self.panel._run(start):
+        if not self.panel.run(start):
             self._acting = False
         else:
             self.panel.message("search started; it runs in the background (the page stays usable)"
@@ -298,7 +295,7 @@ class ExploreTab:
             return f"opened search result {rec['hash'][:8]} (rank {rank}){note} (Undo brings the old design back)"
 
         done: list[str] = []
-        if self.panel._run(lambda: done.append(open_it())):
+        if self.panel.run(lambda: done.append(open_it())):
             self.panel.message(done[0])
 
     def _download(self) -> None:
@@ -309,4 +306,4 @@ class ExploreTab:
                 raise DesignerError("no search results to download yet: start a search first")
             return Path(st.output).read_text(encoding="utf-8")
 
-        self.panel._download(Path(st.output or "results.jsonl").name, content)
+        self.panel.download(Path(st.output or "results.jsonl").name, content)

@@ -25,8 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from ..core import Design, DesignerError, FileFormatError
-from ..core._io import _load_json, parse_design_document
+from ..formats import parse_design_document
+from ..formats._design_file import _load_json
+from ..model import Design, DesignerError, FileFormatError
 
 KEEP = 50
 MAX_CANDIDATES = 20000
@@ -411,7 +412,7 @@ class Explorer:
 
     def result_metrics(self, rec: dict) -> dict:
         """A result's metrics (cached by hash)."""
-        from ..core import metrics
+        from ..graph import metrics
 
         m = self._metrics.get(rec["hash"])
         if m is None:

@@ -13,7 +13,8 @@ import math
 
 import networkx as nx
 
-from ..core import Design, LinkRef, kinematic_graph
+from ..graph import kinematic_graph
+from ..model import Design, LinkRef
 from ._markup import Html, html_esc
 
 

@@ -84,9 +84,11 @@ def esc(value: Any) -> Md:
         return value
     s = " ".join(str(value).splitlines())
     out = []
-    for ch in s:
+    for k, ch in enumerate(s):
         if ch in _ENTITIES:
             out.append(_ENTITIES[ch])
+        elif ch == "_" and 0 < k < len(s) - 1 and s[k - 1].isalnum() and s[k + 1].isalnum():
+            out.append(ch)  # inside a word ("J1_q2", "fig3b_ring") '_' starts no emphasis in CommonMark
         elif ch in _BACKSLASHED:
             out.append("\\" + ch)
         else:

@@ -15,20 +15,17 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 import viser
 
-from ..core import Design, DesignerError, EditError, PortRef
-from ..core._environment import new_design_environment
+from ..model import Design, DesignerError, EditError, PortRef, new_design_environment
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._explore_tab import ExploreTab
-from ._markup import Html, Md, add_html, add_markdown, cell, esc, html_esc, show
-
-if TYPE_CHECKING:
-    from ._app import DesignerApp
+from ._markup import Html, Md, add_html, add_markdown, cell, esc, show
+from ._views import WORST_SAMPLES, worst_case_markdown
 
 AIM_TABLE_MAX_LINKS = 64
 TWIST_OPTIONS = ("0", "1", "2", "3")
@@ -38,112 +35,6 @@ TWIST_OPTIONS = ("0", "1", "2", "3")
 class Selection:
     ports: list[PortRef] = field(default_factory=list)  # newest last, at most two
     module: str | None = None
-
-
-def metrics_markdown(m: dict) -> Md:
-    rows = ["| metric | value |", "|---|---|"]
-    for k, v in m.items():
-        if k == "repeated_pattern":
-            v = "none" if v is None else f"{v['copies']} copies of a {v['unit_modules']}-module unit ({', '.join(v['unit_types'])})"
-        elif isinstance(v, dict):
-            v = ", ".join(f"{a}: {b}" for a, b in v.items()) or "none"
-        elif isinstance(v, list):
-            v = ", ".join(map(str, v)) or "none"
-        rows.append(f"| {cell(k)} | {cell(v)} |")
-    return Md("\n".join(rows))
-
-
-COLLISIONS_SHOWN = 6
-WORST_SAMPLES = 2000
-CHART_AXES = 36
-
-
-def physics_markdown(design: Design, summary: dict | None, n_contacts: int, error: str | None = None) -> Md:
-    if error:
-        return Md(f"**Physics**: could not be computed ({esc(error)})")
-    if not design.modules or summary is None:
-        return Md("**Physics**: the design is empty.")
-    lines = [f"**Mass**: {summary['mass_kg']:.3f} kg"]
-    worst, ratio = summary["worst_axis"], summary["max_load_ratio"]
-    if worst is None:
-        lines.append("**Load**: no joint axis gives a torque limit.")
-    else:
-        over = [a for a, r in summary["load_ratio"].items() if r is not None and r > 1]
-        verdict = "it cannot hold this pose" if over else "it holds this pose"
-        lines.append(f"**Worst axis**: {esc(worst)}, {ratio * 100:.0f} % of its torque limit "
-                     f"({summary['gravity_torques'][worst]:+.3f} N m); {verdict}"
-                     + (f" ({len(over)} axes over their limit)" if over else ""))
-    lines.append(f"**Collisions**: {n_contacts or 'none'}")
-    return Md("\n\n".join(lines))
-
-
-def _ratio_color(r: float) -> str:
-    if r >= 1.0:
-        return "#d62728"
-    if r >= 0.8:
-        return "#ff7f0e"
-    if r >= 0.5:
-        return "#e6c229"
-    return "#2ca02c"
-
-
-def load_chart_svg(summary: dict | None) -> Html:
-    """Bars of |tau| / tau_max per axis (the largest first when there are
-    many), coloured by how close each is to its limit; a line at 100 %."""
-    if not summary:
-        return Html("")
-    items = [(a, r) for a, r in summary["load_ratio"].items() if r is not None]
-    if not items:
-        return Html("")
-    note = ""
-    if len(items) > CHART_AXES:
-        note = f"the {CHART_AXES} most loaded of {len(items)} axes"
-        items = sorted(items, key=lambda x: -x[1])[:CHART_AXES]
-    top = max(1.2, max(r for _, r in items) * 1.05)
-    bar, gap, left, h = 14, 4, 70, 18 * len(items) + 30
-    width = 320
-    scale = (width - left - 10) / top
-    rows = []
-    for k, (a, r) in enumerate(items):
-        y = 10 + k * (bar + gap)
-        w = max(1.0, min(r, top) * scale)
-        rows.append(f'<text x="{left - 4}" y="{y + bar - 3}" text-anchor="end" font-size="11">{html_esc(a)}</text>'
-                    f'<rect x="{left}" y="{y}" width="{w:.1f}" height="{bar}" fill="{_ratio_color(r)}"/>'
-                    f'<text x="{left + w + 3:.1f}" y="{y + bar - 3}" font-size="10">{r * 100:.0f}%</text>')
-    x1 = left + scale
-    rows.append(f'<line x1="{x1:.1f}" y1="4" x2="{x1:.1f}" y2="{h - 14}" stroke="#444" stroke-dasharray="3,2"/>'
-                f'<text x="{x1:.1f}" y="{h - 2}" text-anchor="middle" font-size="10">100% of the limit</text>')
-    head = f'<div style="font-size:11px">Load ratio |tau| / tau_max{" (" + note + ")" if note else ""}</div>'
-    return Html(f'{head}<svg class="load-chart" xmlns="http://www.w3.org/2000/svg" width="{width}" height="{h}" '
-            f'viewBox="0 0 {width} {h}">{"".join(rows)}</svg>')
-
-
-def worst_case_markdown(design: Design, result: dict | None, error: str | None, now: Design) -> Md:
-    if error:
-        return Md(f"Worst case: could not be sampled ({esc(error)})")
-    if result is None or result.get("max_load_ratio") is None:
-        return Md("Worst case: no joint axis gives a torque limit (or no collision-free sample).")
-    stale = "" if (now.modules, now.connections) == (design.modules, design.connections) else \
-        " (for the design as it was when you pressed the button)"
-    skipped = result.get("n_colliding")
-    pose = ", ".join(f"{esc(a)} {np.degrees(v):.0f} deg" for a, v in list(result["pose"].items())[:12])
-    return Md(f"**Worst case{stale}**: {esc(result['axis'])} at {result['max_load_ratio'] * 100:.0f} % of its limit "
-            f"({result['torque_nm']:+.3f} N m) over {result['n_evaluated']} poses"
-            + (f" ({skipped} colliding ones skipped)" if skipped else "") + f".\n\nPose: {pose}"
-            + (" ..." if len(result["pose"]) > 12 else ""))
-
-
-def collisions_markdown(design: Design, contacts, unchecked: tuple[str, ...] = ()) -> Md:
-    """The page's collision line: none, or the pairs (deepest first) with depths."""
-    note = f" (not checked: {', '.join(esc(u) for u in unchecked)}, which give no collision shapes)" if unchecked else ""
-    if not contacts:
-        return Md(f"**Collisions**: none{note}")
-    lines = [f"**Collisions**: {len(contacts)} pair{'s' if len(contacts) > 1 else ''} interpenetrate{note}"]
-    for c in contacts[:COLLISIONS_SHOWN]:
-        lines.append(f"- {esc(c.describe(design))}")
-    if len(contacts) > COLLISIONS_SHOWN:
-        lines.append(f"- ... and {len(contacts) - COLLISIONS_SHOWN} more")
-    return Md("\n".join(lines))
 
 
 def _write_value(h, value: float, *, force: bool = False) -> None:
@@ -167,7 +58,8 @@ def _write_value(h, value: float, *, force: bool = False) -> None:
 
 
 class ClientPanel:
-    def __init__(self, app: "DesignerApp", client: viser.ClientHandle):
+    def __init__(self, app: Any, client: viser.ClientHandle):
+        """``app``: the DesignerApp that makes the panels (app/_app.py)."""
         self.app = app
         self.client = client
         self.sel = Selection()
@@ -246,25 +138,25 @@ class ClientPanel:
             self.example_btn = gui.add_button("Open example")
             self.files_md = add_markdown(gui, app.autosave_note())
 
-        on = self._on
-        on(self.undo_btn, lambda: self._run(lambda: app.session.undo()))
-        on(self.redo_btn, lambda: self._run(lambda: app.session.redo()))
+        on = self.on
+        on(self.undo_btn, lambda: self.run(lambda: app.session.undo()))
+        on(self.redo_btn, lambda: self.run(lambda: app.session.redo()))
         on(self.type_dd, self._on_type_change, "on_update")
         for dd in (self.port_dd, self.twist_dd, self.example_dd):
             on(dd, lambda: None, "on_update")  # acknowledged, so a harness knows the choice arrived
         on(self.attach_btn, self._attach)
         on(self.connect_btn, self._connect)
         on(self.place_btn, self._place)
-        on(self.new_btn, lambda: self._run(lambda: app.session.replace(
+        on(self.new_btn, lambda: self.run(lambda: app.session.replace(
             Design(catalog=app.session.catalog, environment=new_design_environment()), "new design"),
                                            "new empty design (undo brings the old one back)"))
         on(self.remove_btn, self._ask_remove)
         on(self.clear_btn, lambda: self.select(None))
-        on(self.reset_btn, lambda: self._run(app.session.reset_pose))
-        on(self.random_btn, lambda: self._run(app.session.random_pose))
-        on(self.dl_aim, lambda: self._download("design.aim.json", app.session.aim_json))
-        on(self.dl_design, lambda: self._download("design.json", app.session.design_json))
-        on(self.dl_urdf, lambda: self._download("design.urdf", app.session.urdf))
+        on(self.reset_btn, lambda: self.run(app.session.reset_pose))
+        on(self.random_btn, lambda: self.run(app.session.random_pose))
+        on(self.dl_aim, lambda: self.download("design.aim.json", app.session.aim_json))
+        on(self.dl_design, lambda: self.download("design.json", app.session.design_json))
+        on(self.dl_urdf, lambda: self.download("design.urdf", app.session.urdf))
         upload, cid = self.upload, self.client.client_id
 
         async def record_upload(event) -> None:
@@ -289,7 +181,7 @@ class ClientPanel:
             self.port_dd.value = opts[0]
 
     # ----------------------------------------------------------- actions
-    def _on(self, handle, fn, method: str = "on_click") -> None:
+    def on(self, handle, fn, method: str = "on_click") -> None:
         """Register ``fn()`` to run on the event worker when the browser uses ``handle``.
 
         The callback is ``async`` so viser runs it on its event loop in the
@@ -339,7 +231,7 @@ class ClientPanel:
             return head
         return Md(f"{head}\n\n{'⚠ ' if error else ''}{esc(text)}")
 
-    def _run(self, fn, done: str | None = None) -> bool:
+    def run(self, fn, done: str | None = None) -> bool:
         try:
             fn()
         except DesignerError as e:
@@ -366,7 +258,7 @@ class ClientPanel:
         def edit():
             result.append(self.app.session.attach(t, port, to, twist=k).modules[-1].id)
 
-        if self._run(edit):
+        if self.run(edit):
             new = result[0]
             self.sel = Selection(module=new)
             self._show_selection()
@@ -375,7 +267,7 @@ class ClientPanel:
     def _place(self) -> None:
         t = self.type_dd.value
         result = []
-        if self._run(lambda: result.append(self.app.session.place(t).modules[-1].id)):
+        if self.run(lambda: result.append(self.app.session.place(t).modules[-1].id)):
             self.sel = Selection(module=result[0])
             self._show_selection()
             self.message(f"placed {result[0]} ({t}) as the root of a new molecule")
@@ -386,7 +278,7 @@ class ClientPanel:
             return
         a, b = self.sel.ports[-2:]
         k = int(self.twist_dd.value)
-        if self._run(lambda: self.app.session.connect(a, b, twist=k)):
+        if self.run(lambda: self.app.session.connect(a, b, twist=k)):
             self.sel = Selection()
             self._show_selection()
             self.message(f"connected {a} to {b}, twist {k}")
@@ -426,7 +318,7 @@ class ClientPanel:
                                         f"{', '.join(now)}; nothing was removed, ask again")
                     session.remove(m)
 
-            if self._run(edit):
+            if self.run(edit):
                 self.sel = Selection()
                 self._show_selection()
                 self.message(f"removed {', '.join(plan)}")
@@ -435,10 +327,10 @@ class ClientPanel:
             modal.close()
             self._modal = None
 
-        self._on(ok, confirm)
-        self._on(cancel, dismiss)
+        self.on(ok, confirm)
+        self.on(cancel, dismiss)
 
-    def _download(self, name: str, producer) -> None:
+    def download(self, name: str, producer) -> None:
         try:
             content = producer()
         except DesignerError as e:
@@ -447,13 +339,13 @@ class ClientPanel:
         self.client.send_file_download(name, content.encode())
 
     def _on_upload(self, f) -> None:
-        if self._run(lambda: self.app.session.load_bytes(f.content, f.name)):
+        if self.run(lambda: self.app.session.load_bytes(f.content, f.name)):
             self.select(None)
             self.message(self._opened(f.name))
 
     def _open_example(self) -> None:
         name = self.example_dd.value
-        if self._run(lambda: self.app.open_example(name)):
+        if self.run(lambda: self.app.open_example(name)):
             self.select(None)
             self.message(self._opened(f"example {name}"))
 
@@ -664,7 +556,7 @@ class ClientPanel:
         if self._worst_running:
             self.message("the worst case is being sampled already", error=True)
             return
-        from ..core._statics import worst_load
+        from ..physics import worst_load
 
         design = self.app.session.design
         self._worst_running = True

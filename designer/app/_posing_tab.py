@@ -2,7 +2,7 @@
 
 **Drag the tool.** Choose an end-effector and show its handle: a per-page
 transform handle at the link's pose in the 3-D view. Each drag step solves
-damped-least-squares IK (``designer.core._ik.solve_ik``) from the current
+damped-least-squares IK (``designer.motion._ik.solve_ik``) from the current
 joint values (a warm start: one attempt, so the robot follows the handle
 continuously instead of jumping between solutions), within the joint limits
 and keeping loops through joints closed, over the axes that move the link
@@ -37,19 +37,19 @@ runs these methods with the session lock held.
 from __future__ import annotations
 
 import re
-from typing import TYPE_CHECKING
 
 import numpy as np
 import viser
 import viser.transforms as vtf
 
-from ..core import DesignerError, LinkRef, _se3, model_of, solve_closure, tol
-from ..core._ik import _closure_rows, moving_axes, solve_ik
+from ..geometry import _se3, tol
+from ..kinematics import solve_closure
+from ..model import DesignerError, LinkRef, model_of
+from ..motion import solve_ik
+from ..motion._ik import _closure_rows, moving_axes
 from ._events import PageEvent
 from ._markup import Md, add_markdown, esc, show
-
-if TYPE_CHECKING:
-    from ._panel import ClientPanel
+from ._page import Page
 
 HANDLE = "/posing/tool_handle"
 CLOUD = "/posing/workspace"
@@ -108,7 +108,7 @@ def tool_dof(model, link: int, q: np.ndarray, samples: int = 3) -> int:
     among them (at q and at a few seeded random joint values, the largest).
     Not the number of axes: two RobMAT modules docked end to end have 6 axes
     but only 5 degrees of freedom (two of the axes line up)."""
-    from ..core._jacobian import geometric_jacobian
+    from ..kinematics import geometric_jacobian
 
     free, chords = moving_axes(model, link)
     if not free.size:
@@ -133,7 +133,7 @@ def position_manipulability(model, link: int, Q: np.ndarray, axes, chunk: int = 
     """(n,) manipulability of the link origin's position at each row of Q
     over the given axes: the product of the non-zero singular values of its
     (3 x axes) position Jacobian (Yoshikawa's sqrt(det J J^T) at full rank)."""
-    from ..core._jacobian import point_jacobian
+    from ..kinematics import point_jacobian
 
     axes = np.asarray(axes, dtype=int)
     out = np.zeros(Q.shape[0])
@@ -162,7 +162,7 @@ def _path_signature(d, model, link: int) -> tuple:
     """What the tool's degrees of freedom depend on: the modules (and types)
     and connections from the root to it, and the loops through joints its
     axes share (then the whole structure)."""
-    from ..core._jacobian import tree_path
+    from ..kinematics import tree_path
 
     path = tree_path(model, link)
     mods = tuple((model.links[i].module, d.module(model.links[i].module).type, model.links[i].index) for i in path)
@@ -176,7 +176,7 @@ def _structure(d) -> tuple:
 
 
 class PosingTab:
-    def __init__(self, panel: "ClientPanel", gui):
+    def __init__(self, panel: Page, gui):
         self.panel = panel
         self.app = panel.app
         self.ref: LinkRef | None = None  # the chosen end-effector
@@ -206,7 +206,7 @@ class PosingTab:
         self.sample_btn = gui.add_button("Sample the workspace",
                                          hint="Sample the end-effector's reachable positions (collision-free)")
         self.clear_btn = gui.add_button("Clear the workspace")
-        on = panel._on
+        on = panel.on
         on(self.tool_dd, self._choose, "on_update")
         on(self.handle_cb, lambda: self._place_handle(self.app.session.design), "on_update")
         on(self.position_cb, lambda: None, "on_update")
@@ -375,7 +375,7 @@ class PosingTab:
         values to apply (within limits, loops closed, entering no new
         collision), the distance (m) and angle (rad) left, and why it stopped.
         Pure apart from the collision model's cache."""
-        from ..core._collision import collision_model_of
+        from ..physics import collision_model_of
 
         model = model_of(d)
         link = model.index[ref]
@@ -475,8 +475,8 @@ class PosingTab:
                                     run=lambda: self._show_progress(gen, label, done, total)))
 
         def compute():
-            from ..core._collision import CollisionModel
-            from ..core._workspace import sample_workspace
+            from ..motion import sample_workspace
+            from ..physics import CollisionModel
 
             model = model_of(d)
             link = model.index[ref]

@@ -27,8 +27,14 @@ import numpy as np
 import viser
 import viser.transforms as vtf
 
-from ..core import CatalogError, Design, LinkRef, model_of
-from ..core._meshes import MeshLibrary, default_mesh_library
+from ..model import (
+    CatalogError,
+    Design,
+    LinkRef,
+    MeshLibrary,
+    default_mesh_library,
+    model_of,
+)
 
 PORT_RADIUS = 0.007
 FREE_PORT_COLOR = (40, 200, 90)
@@ -45,7 +51,7 @@ def shape_mesh(shape, meshes=None):
     a mesh shape is its file's convex hull, read from ``meshes``."""
     import trimesh
 
-    from ..core._shapes import (
+    from ..model._shapes import (
         BoxShape,
         CapsuleShape,
         CylinderShape,
@@ -299,7 +305,7 @@ class SceneView:
     def sync_environment(self, design: Design) -> None:
         """Draw the floor (a thin translucent slab at its height) and the
         obstacles (translucent); only what changed is sent."""
-        from ..core._collision import floor_height
+        from ..physics import floor_height
 
         scene = self.server.scene
         env = design.env
@@ -307,7 +313,7 @@ class SceneView:
         if env.floor is not None:
             z = env.floor.z if env.floor.z != "auto" else floor_height(design, self.meshes)
             if z is not None:
-                from ..core._shapes import BoxShape
+                from ..model._shapes import BoxShape
 
                 T = np.eye(4)
                 T[2, 3] = float(z) - 0.001

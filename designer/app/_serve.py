@@ -21,9 +21,9 @@ from pathlib import Path
 
 from .._autosave import AutosaveFile
 from .._resources import EXAMPLES_DIR
-from ..core import DesignerError, load, load_catalog_file
-from ..core._meshes import default_mesh_library
 from ..examples import default_design
+from ..formats import load
+from ..model import DesignerError, default_mesh_library, load_catalog_file
 from ..session import DEFAULT_AUTOSAVE, Session
 from ._app import DesignerApp
 from ._guard import AccessPolicy, is_loopback_host, new_token, normalize_origin

@@ -1,74 +1,107 @@
-"""The pure core of Modular Designer: catalog, design, AIM, graph, kinematics.
+"""The designer's public names in one place: a face over the packages that hold them (docs/architecture.md).
 
-Nothing here imports viser (a test keeps it so).
+May import designer.geometry, .kinematics, .model, .physics, .motion, .graph, .formats and .explore, and
+nothing of the page: ``from designer.core import X`` keeps working, and nothing here imports viser.
 """
 
-from ._aim import AIM, aim_document, build_aim, design_from_aim_data, paper_fig3b_aim
-from ._canonical import (
+from ..explore import (
     CanonicalForm,
+    EnumeratedRobot,
     SameResult,
+    Symmetry,
     canonical_design,
     canonical_form,
     canonical_hash,
+    count_robots,
+    enumerate_robots,
     same_robot,
+    symmetry_group,
 )
-from ._catalog import (
-    Catalog,
-    CatalogFile,
-    ModuleType,
-    builtin_catalog,
-    load_catalog_file,
-    parse_module_type,
+from ..formats import (
+    CutConnection,
+    MjcfExport,
+    MjcfExportError,
+    UrdfExport,
+    aim_document,
+    convert_timor,
+    design_document,
+    design_from_aim_data,
+    design_to_dict,
+    dumps,
+    export_mjcf,
+    export_urdf,
+    import_timor,
+    improv_catalog,
+    load,
+    paper_fig3b_aim,
 )
-from ._collision import CollisionModel, Contact, collision_model_of, collisions
-from ._design import Connection, Design, JointRef, Layout, LinkRef, Module, PortRef
-from ._edits import CollisionError, attach_checked, connect_checked
-from ._enumerate import EnumeratedRobot, count_robots, enumerate_robots
-from ._environment import (
-    Environment,
-    Floor,
-    Obstacle,
-    ObstacleRef,
-    new_design_environment,
+from ..geometry import (
+    Tolerance,
+    _se3,  # noqa: F401 - the module, as designer.core._se3 was
+    tol,
 )
-from ._errors import (
-    CatalogError,
-    DesignerError,
-    EditError,
-    FileFormatError,
-    LoopClosureError,
+from ..graph import (
+    AIM,
+    build_aim,
+    kinematic_graph,
+    metrics,
+    module_graph,
+    repeated_pattern,
 )
-from ._graph import kinematic_graph, metrics, module_graph, repeated_pattern
-from ._ik import IKResult, solve_ik
-from ._io import design_document, design_to_dict, dumps, load
-from ._jacobian import (
+from ..kinematics import (
+    KinematicModel,
     body_jacobian,
     link_manipulability,
     manipulability,
     point_jacobian,
+    solve_closure,
     space_jacobian,
 )
-from ._kinematics import (
-    KinematicModel,
+from ..model import (
+    Catalog,
+    CatalogError,
+    CatalogFile,
+    Connection,
+    Design,
+    DesignerError,
+    EditError,
+    Environment,
+    FileFormatError,
+    Floor,
+    JointRef,
+    Layout,
+    LinkRef,
+    LoopClosureError,
+    MeshLibrary,
+    Module,
+    ModuleType,
+    Obstacle,
+    ObstacleRef,
+    PortRef,
+    builtin_catalog,
     compile_design,
+    default_mesh_library,
     forward_kinematics_design,
+    load_catalog_file,
     model_of,
-    solve_closure,
+    new_design_environment,
+    parse_module_type,
 )
-from ._meshes import MeshLibrary, default_mesh_library
-from ._mjcf import MjcfExport, MjcfExportError, export_mjcf
-from ._statics import (
+from ..motion import IKResult, Workspace, sample_workspace, solve_ik, write_ply
+from ..physics import (
+    CollisionError,
+    CollisionModel,
+    Contact,
+    attach_checked,
+    collision_model_of,
+    collisions,
+    connect_checked,
     gravity_torques,
     load_ratios,
     statics_summary,
     total_mass,
     worst_load,
 )
-from ._symmetry import Symmetry, symmetry_group
-from ._timor import convert_timor, import_timor, improv_catalog
-from ._tolerance import Tolerance, tol
-from ._urdf import CutConnection, UrdfExport, export_urdf
-from ._workspace import Workspace, sample_workspace, write_ply
 
 __all__ = [
     "AIM", "Catalog", "CatalogError", "CatalogFile", "Connection", "Design", "DesignerError", "EditError",

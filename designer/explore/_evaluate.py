@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core import _se3
+from ..geometry import _se3
 
 _TASKS: dict[str, Any] = {}
 
@@ -58,7 +58,7 @@ def _task(task_data: dict):
 def reach_bound(model, link: int) -> tuple[np.ndarray, float]:
     """(anchor, B): the world point the bound is about (the root link's origin)
     and the largest distance link ``link``'s origin can be from it."""
-    from ..core._jacobian import tree_path
+    from ..kinematics import tree_path
 
     path = tree_path(model, link)
     root = path[0]
@@ -94,7 +94,7 @@ def reach_bound(model, link: int) -> tuple[np.ndarray, float]:
 
 
 def _manipulability(model, q, link, pose: bool) -> float:
-    from ..core._jacobian import geometric_jacobian, path_axes
+    from ..kinematics import geometric_jacobian, path_axes
 
     axes = path_axes(model, link)
     if axes.size == 0:
@@ -108,7 +108,7 @@ def _manipulability(model, q, link, pose: bool) -> float:
 
 def _torque_margin(design, q) -> float | None:
     try:
-        from ..core._statics import load_ratios
+        from ..physics import load_ratios
     except ImportError:  # the physics is optional here
         return None
     try:
@@ -123,9 +123,11 @@ def _torque_margin(design, q) -> float | None:
 def evaluate(candidate: dict, task_data: dict) -> dict:
     """The record of one candidate: ``{"hash", "modules", "types", "task", "design",
     "targets": [...], "score": {...}}`` (JSON-ready)."""
-    from ..core import metrics, model_of, solve_ik
-    from ..core._collision import collision_model_of
-    from ..core._io import parse_design_document
+    from ..formats import parse_design_document
+    from ..graph import metrics
+    from ..model import model_of
+    from ..motion import solve_ik
+    from ..physics import collision_model_of
     from ._task import task_catalog
 
     task = _task(task_data)

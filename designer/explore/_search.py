@@ -31,8 +31,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from ..core import DesignerError, design_document, dumps, enumerate_robots, load
-from ..core._io import parse_design_document
+from ..formats import design_document, dumps, load, parse_design_document
+from ..model import DesignerError
+from ._enumerate import enumerate_robots
 from ._evaluate import evaluate_batch, rank_key, task_key
 from ._task import TaskDocument, task_catalog
 

@@ -8,7 +8,7 @@
      "targets": [{"name": "a", "position": [x, y, z], "tolerance": 0.005},
                  {"name": "b", "pose": [[...4x4...]], "tolerance": 0.005, "angle_tolerance": 0.05}],
      "obstacles": [{"name": "wall", "size": [sx, sy, sz], "T_world": [[...4x4...]]}],   # boxes
-     "floor": {"z": "auto"},                              # optional: a floor plane (designer.core._environment)
+     "floor": {"z": "auto"},                              # optional: a floor plane (designer.model._environment)
      "modules": {"robmat": 3, "tool": {"min": 0, "max": 1}},  # the types and how many of each may be used
      "max_modules": 3, "root_types": ["robmat"], "twists": "all" | 0,
      "objective": ["modules", "manipulability", "torque_margin"],
@@ -29,11 +29,17 @@ import numpy as np
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from ..core import _se3
-from ..core._catalog import Catalog, builtin_catalog, parse_module_type
-from ..core._environment import Environment, Floor, Obstacle
-from ..core._errors import FileFormatError
-from ..core._io import _load_json, pydantic_message
+from ..formats._design_file import _load_json, pydantic_message
+from ..geometry import _se3
+from ..model import (
+    Catalog,
+    Environment,
+    FileFormatError,
+    Floor,
+    Obstacle,
+    builtin_catalog,
+    parse_module_type,
+)
 
 TASK_FORMAT = "modular-designer/task"
 MAX_TARGETS = 64

@@ -1,5 +1,9 @@
 """Testing utilities for Modular Designer (and any viser app).
 
+May import designer.app and everything below it (the harness starts a designer); the wire protocol
+(``_wire``), the mirrored scene and GUI (``_mirror``, ``_scene_mirror``, ``_gui_mirror``) and the client
+(``_client``) import nothing of the designer.
+
 :class:`DesignerHarness` starts a designer in-process on a free port and
 :meth:`DesignerHarness.page` opens a browser-like connection to it; a
 :class:`DesignerPage` clicks ports, attaches modules, moves sliders,

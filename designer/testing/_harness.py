@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..app._markup import shown_text
-from ..core import Design
+from ..model import Design
 from ._client import ViserTestClient
 
 _LINK_COMPONENT = re.compile(r"([A-Za-z0-9_.-]+):([^/]+)")

@@ -1,0 +1,56 @@
+"""``designer catalog ...``: commands that make catalog files.
+
+    designer catalog import-timor modules.json -o catalog.json [--mesh-dir DIR] [--prefix P]
+
+``import-timor`` converts a Timor/CoBRA module set (timor-python's
+``modules.json``) into a catalog file of module types, copies the meshes it
+names beside the catalog (under the set's own relative names; the meshes it
+makes, under ``generated/``), and prints what could not be represented
+(docs/timor.md). Bad input exits with status 2, as every
+command.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def cmd_import_timor(a) -> int:
+    from ..formats import import_timor
+    from ..model import CatalogError, load_catalog_file
+
+    src = Path(a.modules)
+    out = Path(a.output)
+    if out.suffix.lower() != ".json":
+        raise CatalogError(f"-o {a.output}: the catalog is a JSON file (name it *.json)")
+    res = import_timor(src, mesh_dir=a.mesh_dir, prefix=a.prefix)
+    if not res.document["types"]:
+        raise CatalogError(f"{src}: no module could be imported" + "".join(f"\n  {s}" for s in res.skipped))
+    written = res.write(out)
+    load_catalog_file(out)  # what we wrote reads back as a catalog
+    print(f"wrote {out}: {len(res.document['types'])} module types"
+          + (f" and {len(written)} meshes beside it" if written else ""))
+    for t in res.document["types"]:
+        ports = ", ".join(f"{n} = {cid}" for n, cid in res.ports[t["name"]].items())
+        print(f"  {t['name']}: {len(t['links'])} links, {len(t['joints'])} joints, ports {ports}")
+    for note in res.notes:
+        print(f"note: {note}", file=sys.stderr)
+    for skip in res.skipped:
+        print(f"skipped: {skip}", file=sys.stderr)
+    return 0
+
+
+def register(sub) -> None:
+    """The ``catalog`` command group, added to the CLI's subparsers."""
+    p = sub.add_parser("catalog", help="make catalog files (module types)", description="Make catalog files.")
+    cmds = p.add_subparsers(dest="catalog_command", required=True)
+    sp = cmds.add_parser("import-timor", help="convert a Timor/CoBRA module set (modules.json) into a catalog file",
+                         description="Convert a Timor/CoBRA module set (timor-python's modules.json) into a catalog "
+                                     "file; its meshes are copied beside it (the ones the import makes, under generated/).")
+    sp.add_argument("modules", metavar="modules.json")
+    sp.add_argument("-o", "--output", required=True, metavar="catalog.json")
+    sp.add_argument("--mesh-dir", metavar="DIR", help="folder the set's mesh file names are relative to (Timor's "
+                                                       "package dir; default: the folder of modules.json)")
+    sp.add_argument("--prefix", default="", help="text put before every type name (e.g. improv_)")
+    sp.set_defaults(fn=cmd_import_timor)

@@ -1,0 +1,61 @@
+"""What every command shares: loading a file, the module types and mesh folders, a pose file, numbers.
+
+Every command module imports this one; this one imports none of them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..formats import load
+from ..formats._design_file import _load_json
+from ..model import DesignerError, FileFormatError
+
+
+def _catalog(catalog_path: str | None):
+    """The built-in catalog plus a user's file, saying which built-ins it replaces."""
+    if not catalog_path:
+        return None
+    from ..model import builtin_catalog, load_catalog_file
+
+    cat = load_catalog_file(catalog_path)
+    builtin = builtin_catalog()
+    for name in builtin.names:
+        if cat[name] is not builtin[name]:
+            print(f"note: {catalog_path} replaces the built-in module type {name!r}", file=sys.stderr)
+    return cat
+
+
+def _meshes(catalog_path: str | None):
+    """The mesh folders the designer trusts: its own, and a --catalog file's."""
+    from ..model import default_mesh_library
+
+    return default_mesh_library([Path(catalog_path).resolve().parent] if catalog_path else [])
+
+
+def _load(path: str, catalog_path: str | None = None):
+    return load(Path(path), catalog=_catalog(catalog_path))
+
+
+def _with_q(d, path: str):
+    """The design at the joint values of a --q file ({axis name: radians})."""
+    data, source = _load_json(Path(path))
+    if not isinstance(data, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                             for v in data.values()):
+        raise FileFormatError(f"{source}: expected a JSON object mapping joint-axis names to radians")
+    try:
+        return d.set_joint_values(data)
+    except DesignerError as e:
+        raise DesignerError(f"{source}: {e}") from None
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n

@@ -1,0 +1,240 @@
+"""The commands on one design file: aim, import-aim, metrics, validate, fk, export-urdf, export-mjcf, workspace.
+
+FILE is a design file or an AIM JSON file (bare or full).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..formats import aim_document, design_document, design_from_aim_data, dumps
+from ..formats._design_file import _load_json
+from ..graph import build_aim, metrics
+from ..model import DesignerError, FileFormatError
+from ._common import _catalog, _load, _meshes, _positive_int, _with_q
+
+
+def cmd_aim(a) -> int:
+    d = _load(a.file, a.catalog)
+    if a.json:
+        sys.stdout.write(dumps(aim_document(d)))
+    else:
+        print(build_aim(d).to_text())
+    return 0
+
+
+def cmd_import_aim(a) -> int:
+    cat = _catalog(a.catalog)
+    data, source = _load_json(Path(a.aim))
+    if not isinstance(data, dict):
+        raise FileFormatError(f"{source}: expected a JSON object")
+    if data.get("format") != "modular-designer/aim":
+        raise FileFormatError(f"{source}: at format: expected 'modular-designer/aim' (an AIM JSON file), "
+                              f"got {data.get('format')!r}")
+    named = a.module_type is not None  # a type the user asked for is used, or the import is refused
+    module_type = a.module_type or "robmat"
+    d = design_from_aim_data(data, source, module_type=module_type, catalog=cat, strict_module_type=named)
+    if named and data.get("design") is not None:
+        print(f"note: --module-type {module_type} is not used: {source} has a design section, which gives the "
+              "module types", file=sys.stderr)
+    elif named:
+        other = [f"{m.id} ({m.type})" for m in d.modules if m.type != module_type]
+        if other:
+            print(f"note: --module-type {module_type} cannot form every module of {source}; of other types: "
+                  f"{', '.join(other[:10])}{f' and {len(other) - 10} more' if len(other) > 10 else ''}",
+                  file=sys.stderr)
+    Path(a.output).write_text(dumps(design_document(d)))
+    print(f"wrote {a.output}: {len(d.modules)} modules, {len(d.connections)} connections")
+    return 0
+
+
+def cmd_metrics(a) -> int:
+    print(json.dumps(metrics(_load(a.file, a.catalog)), indent=2))
+    return 0
+
+
+def cmd_validate(a) -> int:
+    d = _load(a.file, a.catalog)
+    try:  # the page would refuse a design whose meshes it cannot read
+        library = _meshes(a.catalog)
+        library.check_types([d.catalog[t] for t in sorted({m.type for m in d.modules})])
+        library.check_environment(d.environment)
+    except DesignerError as e:
+        raise DesignerError(f"{a.file}: {e}") from None
+    m = metrics(d, pattern_budget=0)
+    print(f"{a.file}: valid design: {m['modules']} modules, {m['links']} links, {m['joints']} joints, "
+          f"{m['loops']} loop(s), {m['molecules']} molecule(s)")
+    return 0
+
+
+def cmd_fk(a) -> int:
+    from ..model import model_of
+
+    d = _load(a.file, a.catalog)
+    if a.q:
+        d = _with_q(d, a.q)
+    model = model_of(d)
+    poses = model.fk(d.q_vector())
+    out = {
+        "axes": dict(zip(model.axis_names, map(float, d.q_vector()))),
+        "links": [],
+    }
+    for i in sorted(range(model.n_links), key=lambda i: int(model.labels[i][1:])):
+        l = model.links[i]
+        t = d.type_of(l.module)
+        out["links"].append({
+            "label": model.labels[i],
+            "module": l.module,
+            "role": t.links[l.index].name,
+            "T_world_link": np.round(poses[i], 12).tolist(),
+        })
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+def _export_with_meshes(a, export):
+    """Run ``export(design, mesh_dir=... | mesh_filename=...)`` for ``a.file``
+    (it returns the result, whose ``xml`` goes to ``a.output``, and other
+    files to write beside it by name) and write them. Without --mesh-dir the
+    meshes travel with the files: each is copied beside them (meshes/) from
+    where it lies in the trusted folders. Returns the design and the result."""
+    d = _load(a.file, a.catalog)
+    out = Path(a.output)
+    copied: list[Path] = []
+    if a.mesh_dir:
+        res, extra = export(d, mesh_dir=a.mesh_dir)
+    else:
+        import shutil
+
+        library = _meshes(a.catalog)
+        folder = out.resolve().parent / "meshes"
+        chosen: dict[str, Path] = {}
+
+        def filename(name: str) -> str:
+            try:
+                chosen[name] = library.path(name)
+            except DesignerError as e:
+                raise DesignerError(f"{a.file}: {e} (pass --mesh-dir DIR to name the meshes' folder yourself)") from None
+            return f"meshes/{name}"
+
+        res, extra = export(d, mesh_filename=filename)
+        for name, src in sorted(chosen.items()):
+            dst = folder / name
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, dst)
+            copied.append(dst)
+    out.write_text(res.xml)
+    print(f"wrote {a.output}" + (f" and {len(copied)} meshes in {out.parent / 'meshes'}/" if copied else ""))
+    for name, (text, what) in extra.items():
+        (out.parent / name).write_text(text)
+        print(f"wrote {out.parent / name} ({what})")
+    return d, res
+
+
+def cmd_export_urdf(a) -> int:
+    from ..formats import export_environment_urdf, export_urdf
+
+    env_notes: list[str] = []
+
+    def export(d, **mesh):
+        res = export_urdf(d, **mesh)
+        env = export_environment_urdf(d, **mesh)  # the floor and obstacles: a URDF of their own
+        if env is None:
+            return res, {}
+        env_notes.extend(env[1])
+        return res, {"environment.urdf": (env[0], "the floor and obstacles")}
+
+    _d, res = _export_with_meshes(a, export)
+    for n in env_notes:
+        print(f"note: {n}", file=sys.stderr)
+    for cut in res.cut_connections:
+        print(f"note: {cut}", file=sys.stderr)
+    return 0
+
+
+def cmd_export_mjcf(a) -> int:
+    from ..formats import export_mjcf
+
+    _d, res = _export_with_meshes(a, lambda d, **mesh: (export_mjcf(d, **mesh), {}))
+    for cut in res.cut_connections:
+        print(f"note: {cut.describe().replace('; cut', '; kept as a weld equality')}", file=sys.stderr)
+    for note in res.notes:
+        print(f"note: {note}", file=sys.stderr)
+    return 0
+
+
+def cmd_workspace(a) -> int:
+    from ..model import model_of
+    from ..motion import sample_workspace, write_ply
+
+    d = _load(a.file, a.catalog)
+    model = model_of(d)
+    if a.tool:
+        if a.tool not in model.labels:
+            raise DesignerError(f"--tool {a.tool}: no such link (links: {', '.join(sorted(model.labels, key=lambda s: int(s[1:])))})")
+        link = model.labels.index(a.tool)
+    else:
+        from ..graph import metrics as _m
+
+        ee = _m(d, pattern_budget=0)["end_effectors"]
+        if not ee:
+            raise DesignerError("the design has no end-effector; pass --tool LINK")
+        link = model.labels.index(ee[-1])
+    progress = None
+    bar = None
+    if a.samples >= 20000 and sys.stderr.isatty() or a.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=a.samples, unit="samples", file=sys.stderr)
+        progress = lambda done, total: bar.update(done - bar.n)
+    cm = None
+    if a.collision_free:
+        from ..physics import collision_model_of
+
+        cm = collision_model_of(d, _meshes(a.catalog))
+    ws = sample_workspace(model, link, a.samples, rng=np.random.default_rng(a.seed), q_base=d.q_vector(),
+                          progress=progress, collision_model=cm)
+    if bar is not None:
+        bar.close()
+    summary = {"link": model.labels[link], **ws.summary()}
+    if a.output:
+        write_ply(ws.points, a.output)
+        summary["ply"] = a.output
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def register(add) -> None:
+    """Add these commands (``add``: a subparser with FILE and --catalog)."""
+    sp = add("aim", cmd_aim, "print the AIM as the paper prints it, or as AIM JSON")
+    sp.add_argument("--json", action="store_true", help="print AIM JSON")
+    sp = add("import-aim", cmd_import_aim, "rebuild a design from an AIM JSON file (bare or full)", file=False)
+    sp.add_argument("aim", metavar="AIM.json")
+    sp.add_argument("-o", "--output", required=True, metavar="DESIGN.json")
+    sp.add_argument("--module-type", default=None, metavar="NAME",
+                    help="catalog type for a bare AIM's modules; refused if it can form none of them (default: "
+                         "robmat where it fits, other types elsewhere)")
+    add("metrics", cmd_metrics, "graph-complexity metrics as one JSON object")
+    add("validate", cmd_validate, "check a file; exit 0 if it holds a valid design")
+    sp = add("fk", cmd_fk, "forward kinematics: every link's pose T_world_link as JSON")
+    sp.add_argument("--q", metavar="VALUES.json", help="JSON object mapping joint-axis names (J3_q2) to radians")
+    sp = add("export-urdf", cmd_export_urdf, "export the design as URDF (loops cut at a connector)")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT.urdf")
+    sp.add_argument("--mesh-dir", help="folder the URDF names for its meshes, copying nothing (default: the meshes "
+                                       "are copied into meshes/ beside OUT and named from there)")
+    sp = add("export-mjcf", cmd_export_mjcf, "export the design as MJCF for MuJoCo (loops kept as weld equalities)")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT.xml")
+    sp.add_argument("--mesh-dir", help="folder the MJCF names for its meshes, copying nothing (default: the meshes "
+                                       "are copied into meshes/ beside OUT and named from there)")
+    sp = add("workspace", cmd_workspace, "sample the reachable positions of an end-effector")
+    sp.add_argument("--samples", type=_positive_int, required=True)
+    sp.add_argument("--tool", metavar="LINK", help="link label (default: the last end-effector)")
+    sp.add_argument("-o", "--output", metavar="cloud.ply")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--progress", action="store_true", help="always show a progress bar")
+    sp.add_argument("--collision-free", action="store_true",
+                    help="drop samples at which links interpenetrate (reported as n_colliding)")

@@ -1,0 +1,174 @@
+"""The exploration subcommands of ``designer``: same, canonical, enumerate, search.
+
+    designer same A B                       exit 0 same robot, 1 not (says the first difference), 2 bad input
+    designer canonical FILE [-o OUT.json]   the canonical design and its hash
+    designer enumerate --types T1[,T2...] --max-modules N [--twists 0|all] [--collision-free]
+                       [--count] [--unrooted] [-o OUT.jsonl]
+    designer search TASK.json [-o results.jsonl] [--top K] [--workers N | --scheduler ADDRESS]
+
+``register(sub, add)`` is called by ``designer.cli.build_parser``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from ..model import DesignerError
+from ._common import _catalog as cli_catalog
+from ._common import _load, _positive_int
+
+
+def _catalog(path):
+    from ..model import builtin_catalog
+
+    return cli_catalog(path) or builtin_catalog()
+
+
+def cmd_same(a) -> int:
+    from ..explore import same_robot
+
+    da, db = _load(a.a, a.catalog), _load(a.b, a.catalog)
+    res = same_robot(da, db)
+    print(res.message)
+    for note in res.notes:
+        print(f"note: {note}")
+    if not res.same:
+        print(f"A {a.a}: {res.hash_a}\nB {a.b}: {res.hash_b}")
+    return 0 if res.same else 1
+
+
+def cmd_canonical(a) -> int:
+    from ..explore import canonical_design, canonical_form
+    from ..formats import design_document, dumps
+
+    d = _load(a.file, a.catalog)
+    form = canonical_form(d)
+    cd = canonical_design(d, form)
+    doc = design_document(cd, title=f"canonical form {form.hash}")
+    out = {"hash": form.hash, "unrooted_hash": canonical_form(d, rooted=False).hash,
+           "roots": [ids[0] for ids in form.ids], "design": doc}
+    if a.output:
+        Path(a.output).write_text(dumps(doc))
+        out["written"] = a.output
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+def _twists(text: str) -> str:
+    if text not in ("0", "all"):
+        raise argparse.ArgumentTypeError(f"expected 0 or all, got {text!r}")
+    return text
+
+
+def _count(text: str) -> int:
+
+    return _positive_int(text)
+
+
+def cmd_enumerate(a) -> int:
+    from ..explore import enumerate_robots
+    from ..formats import design_document
+    from ..graph import metrics
+
+    cat = _catalog(a.catalog)
+    types = [t.strip() for t in a.types.split(",") if t.strip()]
+    if not types:
+        raise DesignerError("--types: give at least one module type")
+    for t in types:
+        if t not in cat:
+            raise DesignerError(f"--types: unknown module type {t!r} (catalog: {', '.join(cat.names)})")
+    gen = enumerate_robots(cat, types, a.max_modules, twists=a.twists, collision_free=a.collision_free,
+                           rooted=not a.unrooted)
+    t0 = time.perf_counter()
+    if a.count:
+        counts = {str(n): 0 for n in range(1, a.max_modules + 1)}
+        for r in gen:
+            counts[str(r.n_modules)] += 1
+        out = {"counts": counts}
+        print(json.dumps(out))
+        print(f"{sum(counts.values())} robots in {time.perf_counter() - t0:.2f} s", file=sys.stderr)
+        return 0
+    f = open(a.output, "w") if a.output else sys.stdout
+    n = 0
+    try:
+        for r in gen:
+            d = r.design(cat)
+            f.write(json.dumps({"hash": r.hash, "modules": r.n_modules, "design": design_document(d),
+                                "metrics": metrics(d)}) + "\n")
+            n += 1
+    finally:
+        if f is not sys.stdout:
+            f.close()
+    if a.output:
+        print(f"wrote {n} robots to {a.output} in {time.perf_counter() - t0:.2f} s", file=sys.stderr)
+    return 0
+
+
+def cmd_search(a) -> int:
+    """``designer search``: the command around ``designer.explore.search``."""
+    from ..explore import load_task, search
+
+    task, source = load_task(a.task)
+    progress = True if a.progress else (False if a.no_progress else None)
+    res = search(task, cli_catalog(a.catalog), a.output, top=a.top, workers=a.workers, scheduler=a.scheduler,
+                 progress=progress, top_dir=a.top_dir, source=source)
+    feasible = sum(1 for r in res.records if r["score"]["feasible"])
+    summary = {
+        "task": task.title or a.task,
+        "candidates": res.candidates,
+        "evaluated": res.evaluated,
+        "resumed": res.resumed,
+        "reach_every_target": feasible,
+        "seconds": round(res.seconds, 2),
+        "candidates_per_s": round(res.rate, 2),
+        "output": a.output,
+        "top": res.top_files,
+    }
+    if res.stopped_after is not None:
+        summary["stopped"] = (f"after {res.stopped_after} modules: {a.top} candidates of that size or fewer reach "
+                              "every target, so no larger one can rank above them (set \"exhaustive\" to go on)")
+    if res.interrupted:
+        summary["interrupted"] = "stopped by Ctrl-C; everything evaluated is in the output: rerun to resume"
+    print(json.dumps(summary, indent=2))
+    if res.interrupted:
+        return 130
+    if not feasible:
+        print("no candidate reaches every target", file=sys.stderr)
+        return 1
+    return 0
+
+
+def register(sub, add) -> None:
+    """Add the exploration subcommands to ``designer``'s parser (``add`` is
+    designer.cli's helper: a subparser with FILE and --catalog)."""
+    sp = add("same", cmd_same, "exit 0 if two designs are the same robot (relabelled modules, module symmetries), "
+             "1 if not, naming the first difference", file=False)
+    sp.add_argument("a", metavar="A", help="design file or AIM JSON file")
+    sp.add_argument("b", metavar="B", help="design file or AIM JSON file")
+    sp = add("canonical", cmd_canonical, "print the canonical design and its hash (same robot, same hash)")
+    sp.add_argument("-o", "--output", metavar="OUT.json", help="also write the canonical design file")
+    sp = add("enumerate", cmd_enumerate, "list every non-isomorphic tree assembly of 1 to N modules, each once",
+             file=False)
+    sp.add_argument("--types", required=True, metavar="T1[,T2...]", help="module types to draw from")
+    sp.add_argument("--max-modules", type=_count, required=True, metavar="N")
+    sp.add_argument("--twists", type=_twists, default="all", help="0: only twist 0; all (default): each type's twists")
+    sp.add_argument("--collision-free", action="store_true", help="drop assemblies that interpenetrate at home pose")
+    sp.add_argument("--count", action="store_true", help='print only {"counts": {"1": c1, ...}}')
+    sp.add_argument("--unrooted", action="store_true",
+                    help="count free assemblies (by default the root, the module welded to the ground, is part of the robot)")
+    sp.add_argument("-o", "--output", metavar="OUT.jsonl", help="write the JSON lines here instead of standard output")
+    sp = add("search", cmd_search, "search the enumerated designs for the best robot for a task (on Dask)", file=False)
+    sp.add_argument("task", metavar="TASK.json", help="task file (schemas/task.schema.json)")
+    sp.add_argument("-o", "--output", default="results.jsonl", metavar="results.jsonl",
+                    help="one JSON line per candidate; an existing file is resumed (default results.jsonl)")
+    sp.add_argument("--top", type=_count, default=3, metavar="K", help="write the best K as design files (default 3)")
+    sp.add_argument("--top-dir", metavar="DIR", help="folder for the top designs (default: OUTPUT's name + '_top')")
+    g = sp.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=_count, metavar="N", help="local Dask worker processes (default: one per core)")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask cluster (tcp://host:8786)")
+    sp.add_argument("--progress", action="store_true", help="always show the progress bar")
+    sp.add_argument("--no-progress", action="store_true", help="never show the progress bar")

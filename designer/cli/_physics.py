@@ -1,0 +1,71 @@
+"""``designer check``: is this design physically feasible at a pose?
+
+Prints one JSON object (other programs read it)::
+
+    {"feasible": true,
+     "collisions": [{"a": {"module", "link", "label"}, "b": {... or "obstacle"}, "depth_mm"}],
+     "min_clearance_mm": 12.3, "clearance_pair": [...],
+     "gravity_torques": {"J1_q1": 0.0, ...}, "load_ratio": {"J1_q1": 0.12, ...},
+     "worst_axis": "J1_q2", "max_load_ratio": 0.81, "mass_kg": 1.0,
+     "not_checked": [], "pose": {"J1_q1": 0.0, ...}}
+
+Feasible: no collisions (links, floor, obstacles) and every load ratio at
+most 1. Exit status 0 when feasible, 1 when not, 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from ._common import _load, _meshes, _with_q
+
+
+def check_report(design, q=None, meshes=None) -> dict:
+    """The ``designer check`` object for ``design`` at ``q`` (default: its own values)."""
+    from ..model import model_of
+    from ..physics import collision_model_of, statics_summary
+    from ..physics._collision import link_dict
+
+    model = model_of(design)
+    q = design.q_vector() if q is None else q
+    poses = model.fk(q)
+    cm = collision_model_of(design, meshes)
+    contacts = cm.contacts(poses)
+    clearance, pair = cm.min_clearance(poses)
+    stat = statics_summary(design, q)
+    over = [a for a, r in stat["load_ratio"].items() if r is not None and r > 1.0]
+    return {
+        "feasible": not contacts and not over,
+        "collisions": [c.as_dict(design) for c in contacts],
+        "min_clearance_mm": None if clearance is None else round(clearance * 1000.0, 3),
+        "clearance_pair": None if pair is None else [link_dict(design, r) for r in pair],
+        "gravity_torques": {a: round(t, 9) for a, t in stat["gravity_torques"].items()},
+        "load_ratio": {a: (None if r is None else round(r, 6)) for a, r in stat["load_ratio"].items()},
+        "overloaded_axes": over,
+        "worst_axis": stat["worst_axis"],
+        "max_load_ratio": None if stat["max_load_ratio"] is None else round(stat["max_load_ratio"], 6),
+        "mass_kg": round(stat["mass_kg"], 6),
+        "not_checked": list(cm.unchecked_types),
+        "pose": {a: float(v) for a, v in zip(model.axis_names, q)},
+    }
+
+
+def cmd_check(a) -> int:
+
+    d = _load(a.file, a.catalog)
+    if a.q:
+        d = _with_q(d, a.q)
+    report = check_report(d, meshes=_meshes(a.catalog))
+    text = json.dumps(report, indent=2, allow_nan=False)
+    assert not any(isinstance(v, float) and not math.isfinite(v) for v in report["gravity_torques"].values())
+    sys.stdout.write(text + "\n")
+    return 0 if report["feasible"] else 1
+
+
+def register(add) -> None:
+    sp = add("check", cmd_check, "physical feasibility at a pose: collisions (links, floor, obstacles), clearance, "
+                                 "gravity torques and load ratios, mass; exit 0 feasible, 1 not, 2 bad input")
+    sp.add_argument("--q", metavar="VALUES.json", help="JSON object mapping joint-axis names (J3_q2) to radians "
+                                                      "(as for designer fk; default: the file's own values)")

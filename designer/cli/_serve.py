@@ -1,0 +1,34 @@
+"""``designer serve``: the web designer."""
+
+from __future__ import annotations
+
+from ._common import _positive_int
+
+
+def cmd_serve(a) -> int:
+    from ..app import serve
+
+    return serve(host=a.host, port=a.port, design_file=a.design, autosave=a.autosave, catalog_file=a.catalog,
+                 examples_dir=a.examples, token=a.token, allow_origins=a.allow_origin,
+                 explore_workers=a.explore_workers, scheduler=a.scheduler)
+
+
+def register(add) -> None:
+    sp = add("serve", cmd_serve, "start the web designer", file=False)
+    sp.add_argument("--host", default="127.0.0.1",
+                    help="address to listen on (default 127.0.0.1, this machine only; 0.0.0.0 for every address, "
+                         "which requires an access token)")
+    sp.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 for any free port)")
+    sp.add_argument("--token", help="access token the page must present (default: none on loopback, a random one "
+                                    "printed at start otherwise; also read from $MODULAR_DESIGNER_TOKEN)")
+    sp.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                    help="also accept pages from this origin, e.g. https://designer.example.com behind a reverse "
+                         "proxy (repeatable)")
+    sp.add_argument("--design", metavar="FILE", help="open this design instead of the embedded default")
+    sp.add_argument("--autosave", metavar="PATH", help="autosave file (default: ~/.local/state/modular-designer/autosave.json)")
+    sp.add_argument("--examples", metavar="DIR", help="folder of example designs to offer (its tasks/ folder: "
+                                                     "the Explore tab's tasks)")
+    sp.add_argument("--explore-workers", type=_positive_int, metavar="N",
+                    help="worker processes of the Explore tab's searches (default: one less than the cores, at least 1)")
+    sp.add_argument("--scheduler", metavar="ADDRESS",
+                    help="run the Explore tab's searches on this Dask scheduler (tcp://host:8786) instead")

@@ -1,0 +1,333 @@
+"""A design's kinematics: the design compiled to a kinematic model, and its loops.
+
+``compile_design`` walks the design's links (a spanning forest: internal
+joints, then connections) into ``designer.kinematics.KinematicModel``'s flat
+arrays; connections that close loops become its chords. The loop checks of
+the design's edits (``Design.connect``, ``Design.set_joint_values``) are
+here: a rigid loop must meet, a loop through joints is solved.
+
+This module never imports ``_design`` (which imports it): it reads a design
+through its attributes (``catalog``, ``layout``, ``connections``, ...).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from ..geometry import _se3
+from ..geometry._tolerance import tol
+from ..kinematics._model import (
+    K_MAX,
+    Chord,
+    KinematicModel,
+    _describe_error,
+    solve_closure,
+)
+from ._errors import EditError, LoopClosureError
+from ._forest import UnionFind
+from ._parts import Connection, LinkRef, PortRef
+
+Design = Any  # a designer.model.Design (its module imports this one)
+
+
+def _connector_link(design: Design, ref: PortRef) -> LinkRef:
+    t = design.type_of(ref.module)
+    return LinkRef(ref.module, t.link_index(t.port(ref.port).link))
+
+
+def _link_tree(design: Design):
+    """Spanning forest over links, and the loop-closing connections (chords).
+
+    First, connections alone: one that joins links already joined by
+    connections closes a *rigid loop* (its cycle holds only rigid links, in
+    whatever order the connections were made). Then the tree proper:
+    internal joints first, then the other connections in design order; one
+    that joins links already joined closes a loop through joints."""
+    cat = design.catalog
+    links = design.layout.links
+    pos = {l: i for i, l in enumerate(links)}
+    conn_ends = [(pos[_connector_link(design, c.a)], pos[_connector_link(design, c.b)])
+                 for c in design.connections]
+    rigid_uf = UnionFind(len(links))
+    rigid = {ci for ci, (u, v) in enumerate(conn_ends) if not rigid_uf.union(u, v)}
+    edges = []  # (u, v, kind, data)
+    for m in design.modules:
+        t = cat[m.type]
+        for ji, j in enumerate(t.joints):
+            u = pos[LinkRef(m.id, t.link_index(j.parent))]
+            v = pos[LinkRef(m.id, t.link_index(j.child))]
+            edges.append((u, v, "internal", (m.id, ji)))
+    edges += [(u, v, "connector", ci) for ci, (u, v) in enumerate(conn_ends) if ci not in rigid]
+    uf = UnionFind(len(links))
+    tree, chords = [], []
+    for e in edges:
+        (tree if uf.union(e[0], e[1]) else chords).append(e)
+    chords += [(u, v, "connector", ci) for ci, (u, v) in enumerate(conn_ends) if ci in rigid]
+    return links, pos, tree, chords, rigid
+
+
+def rigid_path_transform(design: Design, a: LinkRef, b: LinkRef, skip: int | None = None) -> np.ndarray | None:
+    """T_a_b through connections alone (fixed transforms, no joint), or None
+    if no chain of connections joins them. ``skip`` leaves one connection out."""
+    frontier = [(a, np.eye(4))]
+    seen = {a}
+    while frontier:
+        x, T = frontier.pop()
+        if x == b:
+            return T
+        for ci, c in enumerate(design.connections):
+            if ci == skip or not c.touches(x.module):
+                continue
+            for near, far in ((c.a, c.b), (c.b, c.a)):
+                if near.module == x.module and _connector_link(design, near) == x:
+                    y = _connector_link(design, far)
+                    if y not in seen:
+                        seen.add(y)
+                        frontier.append((y, T @ connector_transform(design, ci, near.module, near)))
+    return None
+
+
+def connector_transform(design: Design, ci: int, from_module: str, near: PortRef | None = None) -> np.ndarray:
+    """T_A_B across connection ``ci``, from the link of ``from_module``'s port
+    (or of the end ``near``) to the link of the other end."""
+    c = design.connections[ci]
+    if near is None:
+        near = c.a if c.a.module == from_module else c.b
+    far = c.b if near == c.a else c.a
+    tn, tf = design.type_of(near.module), design.type_of(far.module)
+    return _se3.docking_transform(tn.port(near.port).matrix, tf.port(far.port).matrix, c.twist)
+
+
+def compile_design(design: Design) -> KinematicModel:
+    links, pos, tree, chord_edges, rigid_chords = _link_tree(design)
+    n = len(links)
+    adj: list[list[tuple[int, str, object, bool]]] = [[] for _ in range(n)]
+    for u, v, kind, data in tree:
+        adj[u].append((v, kind, data, True))  # walked u -> v (forward)
+        adj[v].append((u, kind, data, False))
+    axis_start = {m: s.start for m, s in design.layout.axis_slices.items()}
+
+    order: list[int] = []
+    parent_of: dict[int, int] = {}
+    pre = {}
+    post = {}
+    scr = {}
+    qix = {}
+    # Axes on the path from each link up to its root, for loop classification.
+    path_axes: dict[int, frozenset] = {}
+    via: dict[int, int] = {}
+    root_pose = design.root_poses
+    for root_mod, _ in design.roots:
+        start = pos[LinkRef(root_mod, 0)]
+        order.append(start)
+        parent_of[start] = -1
+        pre[start] = root_pose[root_mod]
+        post[start] = np.eye(4)
+        scr[start] = np.zeros((K_MAX, 6))
+        qix[start] = -np.ones(K_MAX, dtype=int)
+        path_axes[start] = frozenset()
+        queue = deque([start])
+        while queue:
+            u = queue.popleft()
+            for v, kind, data, forward in adj[u]:
+                if v in parent_of:
+                    continue
+                parent_of[v] = u
+                S = np.zeros((K_MAX, 6))
+                qi = -np.ones(K_MAX, dtype=int)
+                if kind == "internal":
+                    mod, ji = data
+                    t = design.type_of(mod)
+                    j = t.joints[ji]
+                    base = axis_start[mod] + sum(len(jj.axes) for jj in t.joints[:ji])
+                    k = len(j.axes)
+                    idx = np.arange(base, base + k)
+                    if forward:
+                        S[:k] = j.twists
+                        qi[:k] = idx
+                        pre[v], post[v] = np.eye(4), j.home_matrix
+                    else:
+                        S[:k] = -j.twists[::-1]
+                        qi[:k] = idx[::-1]
+                        pre[v], post[v] = _se3.inv(j.home_matrix), np.eye(4)
+                    path_axes[v] = path_axes[u] | frozenset(idx.tolist())
+                else:
+                    c = design.connections[data]
+                    near = c.a if _connector_link(design, c.a) == links[u] else c.b
+                    pre[v], post[v] = connector_transform(design, data, near.module, near), np.eye(4)
+                    path_axes[v] = path_axes[u]
+                    via[v] = data
+                scr[v], qix[v] = S, qi
+                order.append(v)
+                queue.append(v)
+    if len(order) != n:
+        missing = [design.layout.link_labels[links[i]] for i in range(n) if i not in parent_of]
+        raise EditError(f"links {', '.join(missing)} belong to no molecule with a root")
+    new_index = {old: k for k, old in enumerate(order)}
+    link_list = tuple(links[i] for i in order)
+    labels = tuple(design.layout.link_labels[l] for l in link_list)
+    chords = []
+    for u, v, kind, data in chord_edges:
+        if kind == "internal":
+            raise EditError("an internal joint closes a loop; the module type's links are not a tree")
+        c = design.connections[data]
+        T_A_B = connector_transform(design, data, c.a.module, c.a)
+        assert links[u] == _connector_link(design, c.a)
+        rigid = data in rigid_chords
+        axes = () if rigid else tuple(sorted(path_axes[u] ^ path_axes[v]))  # the axes on the path between them
+        chords.append(Chord(data, new_index[u], new_index[v], T_A_B, rigid=rigid, axes=axes))
+    return KinematicModel(
+        links=link_list,
+        labels=labels,
+        parent=np.array([new_index[parent_of[i]] if parent_of[i] >= 0 else -1 for i in order], dtype=int),
+        pre=np.stack([pre[i] for i in order]) if n else np.zeros((0, 4, 4)),
+        screws=np.stack([scr[i] for i in order]) if n else np.zeros((0, K_MAX, 6)),
+        qidx=np.stack([qix[i] for i in order]) if n else np.zeros((0, K_MAX), dtype=int),
+        post=np.stack([post[i] for i in order]) if n else np.zeros((0, 4, 4)),
+        chords=tuple(chords),
+        n_axes=design.n_axes,
+        axis_names=design.layout.axis_names,
+        limits=design.axis_limits(),
+        index={l: k for k, l in enumerate(link_list)},
+        via=np.array([via.get(i, -1) for i in order], dtype=int),
+    )
+
+
+def model_of(design: Design) -> KinematicModel:
+    """The compiled model of a design, cached on the (immutable) design."""
+    m = design.__dict__.get("_kinematic_model")
+    if m is None:
+        m = compile_design(design)
+        design.__dict__["_kinematic_model"] = m  # like functools.cached_property
+    return m
+
+
+def forward_kinematics_design(design: Design, q: np.ndarray | None = None) -> dict[tuple[str, int], np.ndarray]:
+    """T_world_link keyed by (module id, link index), at q or the design's values."""
+    model = model_of(design)
+    poses = model.fk(design.q_vector() if q is None else q)
+    return {(l.module, l.index): poses[i] for i, l in enumerate(model.links)}
+
+
+def close_loops(design: Design, held: list[int]) -> Design:
+    """Solve joint-loop closures holding the axes in ``held``; refuse if it cannot close."""
+    model = model_of(design)
+    if not any(not c.rigid for c in model.chords):
+        return design
+    q, err = solve_closure(model, design.q_vector(), held)
+    if err > tol.closure * 10:
+        names = ", ".join(model.axis_names[i] for i in held) or "the joint values"
+        raise EditError(
+            f"the requested pose cannot close the loop(s): with {names} held, the best closure leaves a residual of "
+            f"{err:.3g} (rad/m); the design is unchanged"
+        )
+    return design.with_q_vector(q)
+
+
+def closing_twists(design: Design, a: PortRef, b: PortRef, T_a_b: np.ndarray) -> list[int]:
+    """Twists k for which docking port a to port b gives ``T_a_b``, the
+    transform the rest of the rigid loop already fixes between their links."""
+    ta, tb = design.type_of(a.module), design.type_of(b.module)
+    return [k for k in range(4) if k in ta.twists and k in tb.twists and _se3.poses_agree(
+        _se3.docking_transform(ta.port(a.port).matrix, tb.port(b.port).matrix, k), T_a_b)]
+
+
+def _closing_changes(candidate: Design, chord: Chord, model: KinematicModel, limit: int = 8) -> list[tuple[int, int, int]]:
+    """(connection, twist, closing twist) triples: re-twisting one other
+    connector of the rigid loop to ``twist`` and this one to ``closing twist``
+    closes it, and every other rigid loop stays closed."""
+    out = []
+    last = len(candidate.connections) - 1
+    a, b = model.links[chord.link_a], model.links[chord.link_b]
+    on_loop = connectors_between(candidate, a, b, skip=last)
+    for ci in on_loop[:limit]:
+        c = candidate.connections[ci]
+        for k in range(4):
+            if k == c.twist:
+                continue
+            conns = list(candidate.connections)
+            conns[ci] = Connection(c.a, c.b, k)
+            for k2 in range(4):
+                conns[last] = Connection(conns[last].a, conns[last].b, k2)
+                trial = candidate._replace(connections=tuple(conns))
+                if all(_rigid_chord_closes(trial, ch) for ch in compile_design(trial).chords if ch.rigid):
+                    out.append((ci, k, k2))
+    return out
+
+
+def _rigid_chord_closes(design: Design, ch: Chord) -> bool:
+    c = design.connections[ch.connection]
+    a, b = _connector_link(design, c.a), _connector_link(design, c.b)
+    T = rigid_path_transform(design, a, b, skip=ch.connection)
+    return T is not None and _se3.poses_agree(connector_transform(design, ch.connection, c.a.module, c.a), T)
+
+
+def connectors_between(design: Design, a: LinkRef, b: LinkRef, skip: int | None = None) -> list[int]:
+    """Connections on one chain of connections from link a to link b."""
+    frontier = [(a, [])]
+    seen = {a}
+    while frontier:
+        x, path = frontier.pop(0)
+        if x == b:
+            return path
+        for ci, c in enumerate(design.connections):
+            if ci == skip:
+                continue
+            for near, far in ((c.a, c.b), (c.b, c.a)):
+                if _connector_link(design, near) == x:
+                    y = _connector_link(design, far)
+                    if y not in seen:
+                        seen.add(y)
+                        frontier.append((y, path + [ci]))
+    return []
+
+
+def check_new_connection(before: Design, candidate: Design) -> Design:
+    """Accept the last connection of ``candidate`` if its loop closes."""
+    c = candidate.connections[-1]
+    mol_a = next(m for m in before.molecules if c.a.module in m)
+    if c.b.module not in mol_a:
+        # Two molecules become one: the second keeps no root of its own and
+        # is moved onto the first.
+        mol_b = next(m for m in before.molecules if c.b.module in m)
+        roots = tuple((r, T) for r, T in candidate.roots if r not in mol_b)
+        return candidate._replace(roots=roots)
+    model = model_of(candidate)
+    last = len(candidate.connections) - 1
+    chord = next(ch for ch in model.chords if ch.connection == last)
+    where = f"connect {c.a} to {c.b}"
+    if chord.rigid:  # compare along the connections alone: no joint value enters
+        T_path = rigid_path_transform(candidate, model.links[chord.link_a], model.links[chord.link_b], skip=last)
+        d, ang = _se3.pose_error(chord.T_A_B, T_path)
+        if d <= tol.position and ang <= tol.angle:
+            return candidate
+        ks = closing_twists(candidate, c.a, c.b, T_path)
+        if ks:
+            hint = f"; twist {', '.join(map(str, ks))} would close it"
+        else:
+            changes = _closing_changes(candidate, chord, model)
+            labels = {j.index: lab for j, lab in candidate.layout.joint_labels.items() if j.kind == "connector"}
+            if changes:
+                ci, k, k2 = changes[0]
+                cc = candidate.connections[ci]
+                hint = (f"; no twist of this connector closes it, but twist {k} on {labels[ci]} ({cc.a}-{cc.b}) "
+                        f"with twist {k2} here would")
+            else:
+                hint = "; no twist of this connector (or of one other connector on the loop) closes it"
+        raise LoopClosureError(
+            f"{where}: this loop holds only rigid links and its port frames are {_describe_error(d, ang)}{hint}",
+            d, ang, ks,
+        )
+    poses = model.fk(candidate.q_vector())
+    d, ang = _se3.pose_error(poses[chord.link_a] @ chord.T_A_B, poses[chord.link_b])
+    q, err = solve_closure(model, candidate.q_vector(), held=())
+    if err > tol.closure * 10:
+        raise LoopClosureError(
+            f"{where}: no joint values within limits close this loop (best residual {err:.3g}; "
+            f"port frames now {_describe_error(d, ang)})",
+            d, ang, [],
+        )
+    return candidate.with_q_vector(q)

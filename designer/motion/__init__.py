@@ -1,0 +1,11 @@
+"""Moving a design: inverse kinematics (within limits, loops closed, collision-free on request), workspaces.
+
+May import designer.geometry, .kinematics, .model and .physics.
+"""
+
+from ._ik import IKResult, solve_ik
+from ._workspace import Workspace, sample_workspace, write_ply
+
+__all__ = [
+    "IKResult", "Workspace", "sample_workspace", "solve_ik", "write_ply"
+]
