@@ -16,7 +16,6 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-import time
 
 import numpy as np
 import pytest
@@ -30,8 +29,10 @@ sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright pip
 
 from designer.testing import DesignerHarness  # noqa: E402
 
-# On 2 cores the page spends several seconds compiling shaders after load.
-SLOW = 60_000  # ms
+from .waiting import wait_until  # noqa: E402
+
+# On 2 cores the page spends several seconds compiling shaders after load (more on a loaded machine).
+SLOW = 180_000  # ms
 
 # Read a node's pose from the browser's three.js scene: the object's world
 # matrix with the root's display rotation (viser's +Z-up root node "")
@@ -51,17 +52,6 @@ def browser_pose(page, name: str) -> np.ndarray:
     node = np.array(m["node"]).reshape(4, 4).T  # three.js matrices are column-major
     root = np.array(m["root"]).reshape(4, 4).T
     return np.linalg.inv(root) @ node
-
-
-def wait_until(pred, timeout: float, message: str):
-    end = time.monotonic() + timeout
-    while True:
-        v = pred()
-        if v:
-            return v
-        if time.monotonic() > end:
-            raise AssertionError(message)
-        time.sleep(0.05)
 
 
 @pytest.fixture
@@ -116,7 +106,7 @@ def test_page_shows_design_and_drives_an_edit(harness, browser_page):
         assert n in names, n
 
     # The server sees the browser.
-    wait_until(lambda: harness.app.server.get_clients(), 10, "the server sees no connected client")
+    wait_until(lambda: harness.app.server.get_clients(), 60, "the server sees no connected client")
     browser_ids = set(harness.app.server.get_clients())
 
     # The panel shows the AIM table: the AIM tab holds it, J1..J8 for Fig. 3(b).
@@ -136,11 +126,11 @@ def test_page_shows_design_and_drives_an_edit(harness, browser_page):
     page.get_by_role("button", name="Random pose").click(timeout=SLOW)
 
     # The server's design changed ...
-    wait_until(lambda: np.any(harness.session.design.q_vector()), 30,
+    wait_until(lambda: np.any(harness.session.design.q_vector()), 120,
                "pressing Random pose in the browser did not change the design's joints")
     # ... and the browser's three.js scene follows the server's new poses.
     # (Our websocket client receives the new poses as the browser does.)
-    wait_until(lambda: not np.allclose(ref.link_pose("m1", "end"), before, atol=1e-6), 30,
+    wait_until(lambda: not np.allclose(ref.link_pose("m1", "end"), before, atol=1e-6), 120,
                "the server did not move m1:end after Random pose")
     harness.settle(ref)
     server_after = ref.link_pose("m1", "end")
@@ -148,7 +138,7 @@ def test_page_shows_design_and_drives_an_edit(harness, browser_page):
     def browser_matches():
         return np.allclose(browser_pose(page, frames[("m1", "end")]), server_after, atol=1e-6)
 
-    wait_until(browser_matches, 30, "the browser's m1:end did not move to the server's new pose")
+    wait_until(browser_matches, 120, "the browser's m1:end did not move to the server's new pose")
     for (m, l), name in frames.items():
         np.testing.assert_allclose(browser_pose(page, name), ref.link_pose(m, l), atol=1e-6)
 
@@ -234,7 +224,7 @@ def test_tool_drag_and_workspace_in_the_browser(harness, browser_page):
     page.wait_for_function(
         "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
         arg=sorted(frames.values()), timeout=SLOW)
-    wait_until(lambda: len(harness.app.server.get_clients()) >= 2, 10, "the server does not see the browser")
+    wait_until(lambda: len(harness.app.server.get_clients()) >= 2, 60, "the server does not see the browser")
     browser_id = next(c for c in harness.app.server.get_clients() if c != ref.client_id())
 
     # The Pose tab: show the tool handle (L8, the ring's last end-effector) in the browser.
@@ -242,7 +232,7 @@ def test_tool_drag_and_workspace_in_the_browser(harness, browser_page):
     page.get_by_text("Show the tool handle").click(timeout=SLOW)
     handle = "/posing/tool_handle"
     page.wait_for_function("(n) => window.__viserMutable.nodeRefFromName[n]", arg=handle, timeout=SLOW)
-    wait_until(lambda: np.allclose(browser_handle_pose(page, handle), ref.link_pose("m4", "end"), atol=1e-6), 30,
+    wait_until(lambda: np.allclose(browser_handle_pose(page, handle), ref.link_pose("m4", "end"), atol=1e-6), 120,
                "the browser's tool handle is not at the tool's pose")
     assert not ref.client.has_scene_node(handle)  # the browser's own handle
 
@@ -257,11 +247,10 @@ def test_tool_drag_and_workspace_in_the_browser(harness, browser_page):
     poses = [(a @ vtf.SE3.exp(step * t)) for t in np.linspace(0.1, 1.0, 10)]
     page.evaluate(JS_SEND_DRAG, [str(browser_id), [[[float(x) for x in p.rotation().wxyz], [float(x) for x in p.translation()]] for p in poses]])
     panel = harness.app.panel(browser_id)
-    wait_until(lambda: ": reached" in panel.posing_tab.tool_md.content or "out of reach" in panel.posing_tab.tool_md.content,
-               30, "the drag from the browser was not applied")
+    # Wait for the tool's pose (the status line may still describe an earlier step).
+    wait_until(lambda: _se3.pose_error(model.fk(harness.session.design.q_vector())[link], T0)[0] > 0.002, 120,
+               "the drag from the browser did not move the tool")
     harness.settle(ref)
-    now = model.fk(harness.session.design.q_vector())[link]
-    assert _se3.pose_error(now, T0)[0] > 0.002, panel.posing_tab.tool_md.content  # the tool moved
     page.get_by_text(re.compile(r"L8 \(m4 end\): (reached|out of reach)")).first.wait_for(state="visible", timeout=SLOW)
     print("browser drag:", panel.posing_tab.tool_md.content)
 
@@ -269,7 +258,7 @@ def test_tool_drag_and_workspace_in_the_browser(harness, browser_page):
         return all(np.allclose(browser_pose(page, n), ref.link_pose(m, l), atol=1e-6) for (m, l), n in frames.items()) \
             and np.allclose(browser_handle_pose(page, handle), ref.link_pose("m4", "end"), atol=1e-5)
 
-    wait_until(browser_follows, 30, "the browser's links (or its handle) do not show the server's poses after its drag")
+    wait_until(browser_follows, 120, "the browser's links (or its handle) do not show the server's poses after its drag")
 
     # A harness-driven drag from another page: the browser's links and its handle follow.
     before = ref.link_pose("m4", "end")
@@ -277,7 +266,7 @@ def test_tool_drag_and_workspace_in_the_browser(harness, browser_page):
     print("harness drag:", r)
     assert r["reached"] or r["distance_mm"] < 50, r
     assert not np.allclose(ref.link_pose("m4", "end"), before, atol=1e-6)
-    wait_until(browser_follows, 30, "the browser's links (or its handle) do not follow a drag from another page")
+    wait_until(browser_follows, 120, "the browser's links (or its handle) do not follow a drag from another page")
 
     # The workspace view, pressed in the browser: the point cloud is a three.js object there.
     page.get_by_role("button", name="Sample the workspace").click(timeout=SLOW)
@@ -285,7 +274,7 @@ def test_tool_drag_and_workspace_in_the_browser(harness, browser_page):
     harness.settle(ref)
     text = panel.posing_tab.ws_md.content
     n_points = int(text.split(" points from ")[0].rsplit(" ", 1)[-1])
-    got = wait_until(lambda: page.evaluate(JS_POINTS, "/posing/workspace"), 30, "no points drawn")
+    got = wait_until(lambda: page.evaluate(JS_POINTS, "/posing/workspace"), 120, "no points drawn")
     assert got["n"] == n_points and got["colors"] == n_points, (got, text)
     page.get_by_text("points from 3000 samples").first.wait_for(state="visible", timeout=SLOW)
     assert not ref.client.has_scene_node("/posing/workspace")  # the browser's own

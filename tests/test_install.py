@@ -193,9 +193,8 @@ def test_readme_start_block_works_pasted_as_is(scratch):
             assert resp.status == 200
             page = resp.read().decode("utf-8", "replace")
         assert "<html" in page.lower(), page[:300]
-        # serve installs its SIGTERM handler just after printing those lines;
-        # give it a moment so that the stop below is the graceful one.
-        time.sleep(1.0)
+        # serve installs its SIGTERM handler before it prints those lines
+        # (designer/app/_serve.py), so the stop below is the graceful one.
     finally:
         # Stop the block as Ctrl-C would stop a pasted one: signal its process
         # group, then wait until every process holding its output is gone (the

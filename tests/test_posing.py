@@ -277,7 +277,7 @@ def test_two_pages_keep_their_own_handles():
         b.client.send_message({"type": "TransformControlsDragStartMessage", "name": name, "owner": owner})
         b.client.send_message({"type": "TransformControlsUpdateMessage", "name": name, "owner": owner,
                                "wxyz": tuple(vtf.SO3.from_matrix(t_b[:3, :3]).wxyz), "position": tuple(t_b[:3, 3])})
-        b.client.wait_for(lambda: b._acks() >= n + 2, timeout=10)
+        b.client.wait_for(lambda: b._acks() >= n + 2, timeout=60)
         h.settle()
         # ... while a drags the tool elsewhere: a's handle is a's own, b's stays in b's hand.
         t_a = tool_pose(d0, "L3", Q_KNOWN)
@@ -291,7 +291,7 @@ def test_two_pages_keep_their_own_handles():
         # b lets go: the tool goes to b's target, both handles to the tool.
         n = b._acks()
         b.client.send_message({"type": "TransformControlsDragEndMessage", "name": name, "owner": owner})
-        b.client.wait_for(lambda: b._acks() >= n + 1, timeout=10)
+        b.client.wait_for(lambda: b._acks() >= n + 1, timeout=60)
         h.settle()
         now = design_pose(h, "L3")
         assert _se3.pose_error(now, t_b)[0] < 1e-5

@@ -6,7 +6,6 @@ import json
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import jsonschema
@@ -16,6 +15,8 @@ import pytest
 from designer.core import builtin_catalog, load, model_of
 from designer.explore import candidates, evaluate, parse_task, reach_bound, search
 from designer.explore._task import task_catalog
+
+from .waiting import default_signals, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "examples" / "tasks" / "reach_three.json"
@@ -112,13 +113,15 @@ def test_rerun_resumes_and_ends_with_the_same_results(tmp_path):
 
 def test_cli_search_and_ctrl_c_stops_cleanly(tmp_path):
     out = tmp_path / "r.jsonl"
+    # Started with SIGINT at its default whatever this suite inherited (a suite run as a
+    # background job hands its children SIGINT ignored, and Python keeps that).
     p = subprocess.Popen([sys.executable, "-m", "designer.cli", "search", str(EXAMPLE), "-o", str(out), "--workers",
-                          "1", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    t0 = time.time()
-    while time.time() - t0 < 120 and (not out.exists() or len(out.read_text().splitlines()) < 60):
-        time.sleep(0.2)
+                          "1", "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=default_signals)
+    wait_until(lambda: out.exists() and len(out.read_text().splitlines()) >= 60, 600,
+               "the search wrote no 60 results", poll=0.2)
     p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=60)
+    stdout, stderr = p.communicate(timeout=300)
     assert p.returncode == 130, stderr
     summary = json.loads(stdout)
     assert "interrupted" in summary and summary["evaluated"] >= 60

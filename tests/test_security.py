@@ -200,7 +200,7 @@ def test_serving_beyond_loopback_prints_the_real_address_and_requires_the_token(
                          env=dict(os.environ, PYTHONUNBUFFERED="1"))
     try:
         lines = []
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 180  # a loaded machine starts Python and viser slowly
         while time.monotonic() < deadline:
             line = p.stdout.readline()
             lines.append(line)
@@ -214,10 +214,10 @@ def test_serving_beyond_loopback_prints_the_real_address_and_requires_the_token(
         with pytest.raises(ConnectionRefused, match="no access token"):
             ViserTestClient.connect(port)
         with ViserTestClient.connect(f"ws://127.0.0.1:{port}/?token={token}") as c:
-            c.wait_for(lambda: c.gui_by_label("Attach"))
+            c.wait_for(lambda: c.gui_by_label("Attach"), timeout=120)
     finally:
         p.terminate()
-        p.wait(10)
+        p.wait(60)
 
 
 def test_the_command_line_resolves_meshes_in_trusted_folders_only(tmp_path):

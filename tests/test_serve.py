@@ -12,6 +12,8 @@ import pytest
 
 from designer.testing import ViserTestClient
 
+from .waiting import wait_until
+
 ROOT = Path(__file__).resolve().parent.parent
 ENV = dict(os.environ, PYTHONUNBUFFERED="1")
 
@@ -104,7 +106,8 @@ def test_opening_designs_in_a_row_keeps_every_earlier_autosave_and_cleans_temp_f
                 assert "the previous autosave is kept as" in s.text
             else:
                 assert "removed .autosave.json.k1ll3d.tmp" in s.text
-        time.sleep(1.05)  # history copies are stamped to the second
+        start = int(time.time())  # history copies are stamped to the second: wait for the next one
+        wait_until(lambda: int(time.time()) > start, 5, "the clock did not move on", poll=0.01)
     assert not list(tmp_path.glob(".autosave.json.*.tmp"))
     history = sorted((tmp_path / "autosave.json.history").glob("autosave-*.json"))
     kept = [len(json.loads(p.read_text())["modules"]) for p in history]

@@ -6,7 +6,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,7 @@ from designer.core import Design, LinkRef, load, model_of
 from designer.testing import DesignerHarness, PageRefused, ViserTestClient
 
 from .test_aim import aim_graph, paper_graph, same_up_to_renumbering
+from .waiting import wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -138,9 +138,10 @@ def test_concurrent_slider_moves_keep_the_session_consistent(harness):
 
     # Events are handled on a thread pool, possibly out of order; the last
     # value each browser sent must win.
-    deadline = time.monotonic() + 10
-    while not final_pose_reached() and time.monotonic() < deadline:
-        time.sleep(0.05)
+    try:
+        wait_until(final_pose_reached, 120, "the last value each browser sent did not win")
+    except AssertionError:
+        pass  # said below, with the values
     d = harness.session.design
     q = dict(zip(d.layout.axis_names, np.degrees(d.q_vector())))
     assert final_pose_reached(), {ax: q[ax] for ax in axes}
@@ -227,14 +228,14 @@ def test_autosave_survives_a_killed_server(tmp_path):
             c.wait_for(lambda: c.gui_by_label("Open example"))
             c.set_gui_value("Example", "fig4_six_chain")
             c.click_button("Open example")
-            c.wait_for(lambda: json.loads(autosave.read_text())["modules"].__len__() == 6, timeout=10)
+            c.wait_for(lambda: json.loads(autosave.read_text())["modules"].__len__() == 6, timeout=60)
     finally:
         p.send_signal(signal.SIGKILL)
         p.wait()
     p, port, lines = start()
     try:
         with ViserTestClient.connect(port) as c:
-            c.wait_for(lambda: any(m.startswith("**AIM** (12 links") for m in c.markdown_contents()), timeout=10)
+            c.wait_for(lambda: any(m.startswith("**AIM** (12 links") for m in c.markdown_contents()), timeout=60)
         assert any("restored" in l for l in lines)
     finally:
         p.terminate()

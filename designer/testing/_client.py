@@ -117,7 +117,7 @@ class ViserTestClient(SceneMirror, GuiMirror):
     any thread and never change under your feet.
     """
 
-    DEFAULT_TIMEOUT = 10.0
+    DEFAULT_TIMEOUT = 60.0
 
     def __init__(
         self,
@@ -487,7 +487,7 @@ class ViserTestClient(SceneMirror, GuiMirror):
     def wait_for(
         self,
         predicate: Callable[..., Any],
-        timeout: float = 5.0,
+        timeout: float = 30.0,
         message: str | None = None,
     ) -> Any:
         """Block until ``predicate`` returns something truthy; return it.
@@ -552,7 +552,7 @@ class ViserTestClient(SceneMirror, GuiMirror):
                 f"ViserTestClient failed to mirror a server message: {error!r}"
             ) from error
 
-    def wait_idle(self, quiet: float = 0.2, timeout: float = 5.0) -> None:
+    def wait_idle(self, quiet: float = 0.2, timeout: float = 30.0) -> None:
         """Block until no frame has arrived for ``quiet`` seconds.
 
         Useful after an action whose effect you cannot name in advance

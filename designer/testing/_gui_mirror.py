@@ -166,7 +166,7 @@ class GuiMirror:
         title: str | None = None,
         *,
         body_contains: str | None = None,
-        timeout: float = 5.0,
+        timeout: float = 30.0,
     ) -> Notification:
         """Wait for a notification matching ``title`` / ``body_contains``
         (substring) and return it. Already-received ones match too."""
@@ -187,7 +187,7 @@ class GuiMirror:
         with self._cond:
             return [copy.deepcopy(d) for d in self._downloads.values() if d.complete]
 
-    def wait_for_download(self, filename: str | None = None, timeout: float = 5.0) -> FileDownload:
+    def wait_for_download(self, filename: str | None = None, timeout: float = 30.0) -> FileDownload:
         """Wait until a download (optionally with this filename) is complete
         and return it. Already-completed downloads match too."""
 
@@ -277,7 +277,7 @@ class GuiMirror:
         mime_type: str | None = None,
         chunk_size: int = _UPLOAD_CHUNK_SIZE,
         wait: bool = True,
-        timeout: float = 10.0,
+        timeout: float = 60.0,
         force: bool = False,
     ) -> str:
         """Upload a file through an upload button, like picking a file.

@@ -633,7 +633,7 @@ def _marks_reached(page: "DesignerPage", mark: int, epoch: int):
 class DesignerHarness:
     """Start a designer in-process and connect pages to it."""
 
-    def __init__(self, design: Design | None = None, *, autosave: str | Path | None = None, timeout: float = 10.0,
+    def __init__(self, design: Design | None = None, *, autosave: str | Path | None = None, timeout: float = 60.0,
                  examples_dir: Path | None = None, access=None, session=None):
         """``access`` (an ``designer.app.AccessPolicy``) sets a token or
         allowed origins; ``session`` runs the designer on a session of yours."""
