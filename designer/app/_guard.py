@@ -23,6 +23,16 @@ So every request is checked before viser sees it:
 Refusals are plain HTTP 403 responses that say why, so nothing of the
 design reaches a refused client.
 
+Every HTTP answer (the page itself, refusals, redirects) also carries
+``security_headers()``: the page may be framed only by itself (and the
+``--allow-origin`` origins): ``Content-Security-Policy: frame-ancestors``
+and ``X-Frame-Options``, so another site cannot frame the designer
+invisibly and drive it; and a Content-Security-Policy that viser's client
+works under (one self-contained page: its own scripts, inline styles,
+``new Function`` for plots, blob workers, its websocket) which loads
+nothing from anywhere else, so even markup that slipped into a page could
+neither fetch nor send anything.
+
 viser 1.1.1 offers no hook into its handshake, so the check wraps the
 ``process_request`` function viser hands to ``websockets``' ``serve``: a
 proxy for the ``websockets`` name inside ``viser.infra._infra`` (and only
@@ -127,6 +137,22 @@ class AccessPolicy:
     def _token_ok(self, given: str | None) -> bool:
         return self.token is None or (given is not None and hmac.compare_digest(given.encode(), self.token.encode()))
 
+    def security_headers(self) -> dict[str, str]:
+        """Headers for every HTTP answer: who may frame the page, what it may load."""
+        ancestors = " ".join(["'self'", *sorted(self.allowed_origins)])
+        csp = ("default-src 'self'; script-src 'self' 'unsafe-inline' 'unsafe-eval' blob:; "
+               "style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; font-src 'self' data:; "
+               "connect-src 'self' ws: wss: data: blob:; worker-src 'self' blob:; media-src 'self' data: blob:; "
+               f"object-src 'none'; base-uri 'none'; form-action 'none'; frame-ancestors {ancestors}")
+        return {"Content-Security-Policy": csp, "X-Frame-Options": "SAMEORIGIN",
+                "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer"}
+
+    def with_security_headers(self, response: Response) -> Response:
+        for k, v in self.security_headers().items():
+            if k not in response.headers:
+                response.headers[k] = v
+        return response
+
     def _refuse(self, connection: Any, why: str) -> Response:
         self.refusals += 1
         body = f"Modular Designer refused this connection: {why}\n"
@@ -199,8 +225,9 @@ def _guarded_serve(handler, *args, process_request=None, **kwargs):
     def check_then_serve(connection, request):
         refusal = policy.check(connection, request)
         if refusal is not None:
-            return refusal
-        return process_request(connection, request) if process_request is not None else None
+            return policy.with_security_headers(refusal)
+        response = process_request(connection, request) if process_request is not None else None
+        return None if response is None else policy.with_security_headers(response)
 
     return websockets.asyncio.server.serve(handler, *args, process_request=check_then_serve, **kwargs)
 
