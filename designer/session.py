@@ -76,21 +76,27 @@ class _Saver:
     def __init__(self, session: "Session"):
         self._session = session
         self._cond = threading.Condition()
-        self._latest: tuple | None = None  # (design, title, due)
+        self._latest: tuple | None = None  # (design, title, due, generation)
         self._writing = False
+        self._done = 0  # the newest generation written (or failed: said in a warning)
         threading.Thread(target=self._loop, name="designer-autosave", daemon=True).start()
 
-    def submit(self, design, title, delay: float) -> None:
+    def submit(self, design, title, delay: float, generation: int = 0) -> None:
         with self._cond:
             due = time.monotonic() + delay
             if self._latest is not None:
                 due = min(due, self._latest[2])  # a pending write keeps its time (a throttle)
-            self._latest = (design, title, due)
+            self._latest = (design, title, due, generation)
             self._cond.notify_all()
 
     def wait(self, timeout: float) -> bool:
         with self._cond:
             return self._cond.wait_for(lambda: self._latest is None and not self._writing, timeout)
+
+    def wait_written(self, generation: int, timeout: float) -> bool:
+        """Wait until the design of ``generation`` (or a newer one) has been written."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self._done >= generation, timeout)
 
     def _loop(self) -> None:
         while True:
@@ -98,7 +104,7 @@ class _Saver:
                 while self._latest is None or self._latest[2] > time.monotonic():
                     wait = None if self._latest is None else max(0.0, self._latest[2] - time.monotonic())
                     self._cond.wait(wait)
-                design, title, _ = self._latest
+                design, title, _, generation = self._latest
                 self._latest = None
                 self._writing = True
             try:
@@ -111,6 +117,7 @@ class _Saver:
             finally:
                 with self._cond:
                     self._writing = False
+                    self._done = max(self._done, generation)
                     self._cond.notify_all()
 
 
@@ -142,6 +149,8 @@ class Session:
         self.autosave_path = self._autosave.path if self._autosave else None
         self._pose_save_interval = pose_save_interval
         self._saver: _Saver | None = None
+        self._save_generation = 0  # designs handed to the saver
+        self._durable_generation = 0  # the last one after a structural edit (wait_durable)
         self._derived: dict[str, object] = {}
         self._metrics_cache: dict[tuple, dict] = {}
         self._metrics_lock = threading.Lock()
@@ -240,7 +249,9 @@ class Session:
     def _changed(self, change: Change) -> None:
         """Autosave (handed to the saver first), then tell every listener (one
         failing listener does not stop the others or undo the edit)."""
-        self._schedule_save(immediate=change.kind == "structure")
+        # A structural edit, or a change of the surroundings that is not a drag, is written at
+        # once (and its acknowledgement waits for it: wait_durable); joint moves and drags are throttled.
+        self._schedule_save(immediate=change.kind == "structure" or (change.kind == "environment" and not change.axes))
         for fn in list(self._listeners):
             try:
                 fn(change)
@@ -404,7 +415,21 @@ class Session:
             return
         if self._saver is None:
             self._saver = _Saver(self)
-        self._saver.submit(self._design, self.title, 0.0 if immediate else self._pose_save_interval)
+        self._save_generation += 1
+        if immediate:
+            self._durable_generation = self._save_generation
+        self._saver.submit(self._design, self.title, 0.0 if immediate else self._pose_save_interval,
+                           self._save_generation)
+
+    def wait_durable(self, timeout: float = 10.0) -> bool:
+        """Wait until the last structural edit is on disk (written, flushed and
+        renamed into place by the autosave); True once it is, or when there
+        is no autosave. A pose change is saved at most every
+        ``pose_save_interval`` seconds and is not waited for (README: a drag's
+        last moments may be lost to a killed designer, never an edit)."""
+        if self._autosave is None or self._saver is None:
+            return True
+        return self._saver.wait_written(self._durable_generation, timeout)
 
     def save_now(self) -> None:
         """Write the design to the autosave file now, atomically (temp file + rename)."""
@@ -421,7 +446,8 @@ class Session:
             self.save_now()
             return
         with self._lock:
-            self._saver.submit(self._design, self.title, 0.0)
+            self._save_generation += 1
+            self._saver.submit(self._design, self.title, 0.0, self._save_generation)
         self._saver.wait(timeout)
 
     @classmethod

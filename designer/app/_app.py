@@ -41,6 +41,8 @@ from ._views import (
 # so for every message it then drops. That is normal for a server.
 warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)
 
+DURABLE_WAIT_S = 10.0
+"""How long a structural edit's acknowledgement waits for the autosave to write it (then it warns)."""
 TOMBSTONE_S = 3.0
 """A taken port's marker stays (hidden) this long, so clicks already sent still get an answer."""
 
@@ -187,6 +189,9 @@ class DesignerApp:
                 else:
                     self._apply_one(run[-1])  # a run of drags of one handle: the newest
             acks = Counter(ev.client_id for ev in run if ev.acknowledge)
+            if acks and run[0].kind != "slider" and not self.session.wait_durable(DURABLE_WAIT_S):
+                self.session._warn(f"the autosave has not written the last edit after {DURABLE_WAIT_S:.0f} s; "
+                                   "it is kept in memory and written as soon as the disk allows")
             if acks:
                 self._epoch += 1
                 show(self._epoch_md, Md(f"epoch {self._epoch}"))
