@@ -120,3 +120,23 @@ def test_a_page_of_another_origin_cannot_frame_the_designer_and_its_own_page_wor
         finally:
             framer.shutdown()
             shutil.rmtree(user_data, ignore_errors=True)
+
+
+def test_a_request_with_two_host_or_origin_headers_is_refused_not_an_error():
+    """(issue 24, item 7) Duplicate headers answered 500 (websockets' Headers.get raises on them)."""
+    import http.client
+
+    with DesignerHarness() as h:
+        for name, values in (("Host", [f"127.0.0.1:{h.port}", "evil.example.com"]),
+                             ("Origin", [f"http://127.0.0.1:{h.port}", "http://evil.example.com"])):
+            c = http.client.HTTPConnection("127.0.0.1", h.port, timeout=30)
+            c.putrequest("GET", "/", skip_host=True, skip_accept_encoding=True)
+            if name != "Host":
+                c.putheader("Host", f"127.0.0.1:{h.port}")
+            for v in values:
+                c.putheader(name, v)
+            c.endheaders()
+            r = c.getresponse()
+            body = r.read().decode()
+            c.close()
+            assert r.status == 403 and f"more than one {name} header" in body, (r.status, body)

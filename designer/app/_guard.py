@@ -163,6 +163,9 @@ class AccessPolicy:
     def check(self, connection: Any, request: Request) -> Response | None:
         """None to let the request through, else the refusal to send."""
         headers = request.headers
+        for name in ("Host", "Origin", "Authorization", "Upgrade"):
+            if len(headers.get_all(name)) > 1:  # which one would count? (headers.get would raise: a 500)
+                return self._refuse(connection, f"the request has more than one {name} header")
         host_header = headers.get("Host", "")
         host, host_port = _split_host_header(host_header)
         allowed_hosts = {urllib.parse.urlsplit(o).hostname for o in self.allowed_origins}
