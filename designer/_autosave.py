@@ -23,11 +23,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import stat
 import tempfile
 import time
 from pathlib import Path
 
 from .model import DesignerError
+from .model._files import open_regular
 
 DESIGN_FORMAT = "modular-designer/design"
 HISTORY_KEEP = 20
@@ -65,7 +67,7 @@ class AutosaveFile:
         """True when the file at the path says it is a design file (its JSON
         has the design format marker), whether or not the design is valid."""
         try:
-            with open(self.path, "rb") as f:
+            with open_regular(self.path, str(self.path), OSError) as f:  # a FIFO: refused, never opened to block
                 head = f.read(64 * 1024 * 1024)
             data = json.loads(head)
         except (OSError, ValueError, RecursionError):
@@ -77,7 +79,18 @@ class AutosaveFile:
         import fcntl
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        f = open(self.path.with_name(self.path.name + ".lock"), "w")
+        lock = self.path.with_name(self.path.name + ".lock")
+        if os.path.lexists(lock) and not stat.S_ISREG(os.lstat(lock).st_mode):
+            raise DesignerError(f"the autosave's lock file {lock} is not a regular file; remove it or pass --autosave PATH")
+        try:  # never a FIFO (an open for writing would block) nor through a link
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_NONBLOCK | os.O_NOFOLLOW | os.O_NOCTTY | os.O_CLOEXEC, 0o666)
+        except OSError as e:
+            raise DesignerError(f"the autosave's lock file {lock} cannot be opened ({e.strerror or e}); "
+                                "remove it or pass --autosave PATH") from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise DesignerError(f"the autosave's lock file {lock} is not a regular file; remove it or pass --autosave PATH")
+        f = os.fdopen(fd, "w")
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -135,10 +148,15 @@ class AutosaveFile:
         n = 0
         while True:
             target = d / (f"{stem}-{stamp}" + (f"-{n}" if n else "") + self.path.suffix)
-            if not target.exists():
+            if not os.path.lexists(target):
                 break
             n += 1
-        shutil.copy2(self.path, target)
+        with open_regular(self.path, str(self.path), DesignerError) as src:  # a regular file, or refused
+            data = src.read()
+        fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)  # a new file
+        with os.fdopen(fd, "wb") as dst:
+            dst.write(data)
+        shutil.copystat(self.path, target)
         self.prune_history()
         return target
 

@@ -18,6 +18,7 @@ from .formats import (
     paper_fig3b_aim,
 )
 from .model import Design
+from .model._files import regular_files
 
 
 def fig3b_ring(module_type: str = "robmat") -> Design:
@@ -113,7 +114,7 @@ def example_document(name: str, *, aim: bool = False) -> dict:
 
 def example_files(folder: Path | None = None) -> list[Path]:
     folder = folder or EXAMPLES_DIR
-    return sorted(folder.glob("*.json")) if folder.is_dir() else []
+    return regular_files(folder)
 
 
 def write_examples(folder: Path | None = None) -> list[Path]:

@@ -21,6 +21,7 @@ import viser
 from .._resources import EXAMPLES_DIR
 from ..examples import default_design
 from ..model import Design, DesignerError, FileFormatError, MeshLibrary, model_of
+from ..model._files import regular_files
 from ..physics import collision_model_of
 from ..session import Change, Session
 from ._events import EventWorker, PageEvent, merge_slider_runs
@@ -140,9 +141,7 @@ class DesignerApp:
         return model_of(self.session.design)
 
     def example_names(self) -> list[str]:
-        if not self.examples_dir or not self.examples_dir.is_dir():
-            return []
-        return [p.stem for p in sorted(self.examples_dir.glob("*.json"))]
+        return [p.stem for p in regular_files(self.examples_dir)]  # no FIFO or device: nothing to block on
 
     def open_example(self, name: str) -> Design:
         if name not in self.example_names():
@@ -388,7 +387,7 @@ class DesignerApp:
 
         if not self.examples_dir or not self.examples_dir.is_dir():
             return
-        for path in sorted(self.examples_dir.glob("*.json")):
+        for path in regular_files(self.examples_dir):
             try:
                 mtime = path.stat().st_mtime
             except OSError:

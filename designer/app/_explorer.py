@@ -28,6 +28,7 @@ from typing import Callable
 from ..formats import parse_design_document
 from ..formats._design_file import _load_json
 from ..model import Design, DesignerError, FileFormatError
+from ..model._files import regular_files
 
 KEEP = 50
 MAX_CANDIDATES = 20000
@@ -222,9 +223,7 @@ class Explorer:
 
     # ---------------------------------------------------------- tasks
     def task_names(self) -> list[str]:
-        if not self.tasks_dir or not self.tasks_dir.is_dir():
-            return []
-        return [p.stem for p in sorted(self.tasks_dir.glob("*.json"))]
+        return [p.stem for p in regular_files(self.tasks_dir)]  # no FIFO or device: nothing to block on
 
     def _parse(self, data, source: str):
         from ..explore import parse_task

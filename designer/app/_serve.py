@@ -24,6 +24,7 @@ from .._resources import EXAMPLES_DIR
 from ..examples import default_design
 from ..formats import load
 from ..model import DesignerError, default_mesh_library, load_catalog_file
+from ..model._files import regular_files
 from ..session import DEFAULT_AUTOSAVE, Session
 from ._app import DesignerApp
 from ._guard import AccessPolicy, is_loopback_host, new_token, normalize_origin
@@ -76,11 +77,66 @@ def listening_urls(host: str, port: int, token: str | None) -> tuple[str, list[s
     return f"listening on {shown}:{port}", [f"http://{shown}:{port}/{q}"]
 
 
+STOP_GRACE_S = 5.0
+"""After SIGTERM or Ctrl-C the designer saves the design at once, then has
+this long to stop its pages and a running search; a second signal, or the
+end of the grace, ends the process there and then."""
+
+
+class _Signals:
+    """SIGTERM and SIGINT (Ctrl-C) stop ``serve`` whatever it is doing.
+
+    While it starts (reading files, checking meshes, building the app) a
+    signal raises KeyboardInterrupt there, so the start is abandoned (nothing
+    is written before the start ends); once it runs, a signal ends the wait
+    loop and the designer stops gracefully (final autosave); a signal while
+    it stops ends the process at once (the design was saved first)."""
+
+    def __init__(self):
+        self.stop = threading.Event()
+        self.phase = "starting"
+        self._old = {s: signal.signal(s, self._handle) for s in (signal.SIGTERM, signal.SIGINT)}
+
+    def _handle(self, signum, _frame) -> None:
+        if self.phase == "starting":
+            raise KeyboardInterrupt
+        if self.phase == "running":
+            self.stop.set()
+            return
+        os._exit(128 + signum)  # a second signal while stopping
+
+    def stopping(self, grace: float = STOP_GRACE_S) -> None:
+        """The designer is stopping: give it ``grace`` seconds, then end the process."""
+        self.phase = "stopping"
+        t = threading.Timer(grace, lambda: os._exit(0))
+        t.daemon = True
+        t.start()
+
+    def restore(self) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
 def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None = None,
           autosave: str | None = None, catalog_file: str | None = None, examples_dir: str | None = None,
           token: str | None = None, allow_origins: list[str] | None = None, explore_workers: int | None = None,
           scheduler: str | None = None) -> int:
     """Start the designer and run until interrupted (SIGINT/SIGTERM)."""
+    signals = _Signals()
+    try:
+        return _serve(signals, host=host, port=port, design_file=design_file, autosave=autosave,
+                      catalog_file=catalog_file, examples_dir=examples_dir, token=token, allow_origins=allow_origins,
+                      explore_workers=explore_workers, scheduler=scheduler)
+    except KeyboardInterrupt:
+        print("stopped while starting", flush=True)
+        return 130
+    finally:
+        signals.restore()
+
+
+def _serve(signals: _Signals, *, host: str, port: int, design_file: str | None, autosave: str | None,
+           catalog_file: str | None, examples_dir: str | None, token: str | None, allow_origins: list[str] | None,
+           explore_workers: int | None, scheduler: str | None) -> int:
     check_address(host, port)
     token = token or os.environ.get(TOKEN_ENV) or None
     if token is not None and len(token) < 8:
@@ -96,7 +152,7 @@ def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None 
     examples = Path(examples_dir).expanduser() if examples_dir else EXAMPLES_DIR
     if not examples.is_dir():
         raise DesignerError(f"--examples {examples}: no such folder")
-    if examples_dir and not any(examples.glob("*.json")):
+    if examples_dir and not regular_files(examples):
         print(f"note: --examples {examples} holds no .json files; the Files tab offers none")
 
     catalog = None
@@ -126,12 +182,11 @@ def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None 
         else:
             session = Session.restore_or(default_design, autosave=file, catalog=catalog, meshes=meshes)
         access = AccessPolicy(token=token, allowed_origins=frozenset(origins))
-        stop = threading.Event()
-        # Before anything is printed: a SIGTERM sent as soon as the address
-        # appears must still stop the designer gracefully (final autosave).
-        signal.signal(signal.SIGTERM, lambda *_: stop.set())
         app = DesignerApp(session, host=host, port=port, examples_dir=examples, access=access,
                           explore_workers=explore_workers, explore_scheduler=scheduler)
+        # Before anything is printed: a signal sent as soon as the address
+        # appears must still stop the designer gracefully (final autosave).
+        signals.phase = "running"
         try:
             real = app.port
             if port and real != port:
@@ -144,12 +199,11 @@ def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None 
                 for u in urls:
                     print(f"  {u}")
             print(f"autosave: {file.path} (earlier versions in {file.history_dir})", flush=True)
-            try:
-                while not stop.wait(0.5):
-                    pass
-            except KeyboardInterrupt:
+            while not signals.stop.wait(0.5):
                 pass
         finally:
+            signals.stopping()
+            session.flush()  # the design is on disk before anything else stops
             app.stop()
             print("stopped; the design is saved in", file.path)
     finally:

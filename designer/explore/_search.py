@@ -33,6 +33,7 @@ from typing import Callable
 
 from ..formats import design_document, dumps, load, parse_design_document
 from ..model import DesignerError
+from ..model._files import open_append, open_regular
 from ._enumerate import enumerate_robots
 from ._evaluate import evaluate_batch, rank_key, task_key
 from ._task import TaskDocument, task_catalog
@@ -101,9 +102,10 @@ def read_results(path: Path, key: str) -> dict[str, dict]:
     """Records already in ``path`` for the task ``key``. A last line cut short
     (by a kill during a write) is removed from the file and evaluated again."""
     done: dict[str, dict] = {}
-    if not path.exists():
+    if not os.path.lexists(path):
         return done
-    data = path.read_bytes()
+    with open_regular(path, str(path), DesignerError) as f:  # a FIFO or device: refused, never opened to block
+        data = f.read()
     good_end = 0
     pos = 0
     lines = data.split(b"\n")
@@ -272,7 +274,7 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
     cluster = None
     bar = None
     interrupted = False
-    with open(output, "a") as f:
+    with open_append(output, str(output), DesignerError) as f:
         if output.stat().st_size and not _ends_with_newline(output):
             f.write("\n")
 

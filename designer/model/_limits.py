@@ -140,16 +140,13 @@ def check_size(n_bytes: int, source: str, error: type[Exception]) -> None:
 
 
 def read_text(path: Path, source: str, error: type[Exception]) -> str:
-    """A file's text, refused if larger than ``limits.file_bytes`` (checked
-    by stat before reading, and by reading at most one byte more, for files
-    whose size stat does not tell) or not UTF-8."""
-    try:
-        check_size(path.stat().st_size, source, error)
-        with path.open("rb") as f:
-            data = f.read(limits.file_bytes + 1)
-    except OSError as e:
-        raise error(f"{source}: cannot read: {e.strerror or e}") from None
-    check_size(len(data), source, error)
+    """A file's text, refused if it is not a regular file (a FIFO or device
+    is never opened for blocking reads: ``_files.read_regular``), larger
+    than ``limits.file_bytes`` (checked by fstat before reading, and by
+    reading at most one byte more) or not UTF-8."""
+    from ._files import read_regular
+
+    data = read_regular(path, source, error, limits.file_bytes)
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as e:

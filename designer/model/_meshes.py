@@ -13,6 +13,7 @@ a design can neither read nor probe files elsewhere on the server.
 
 from __future__ import annotations
 
+import io
 import os
 import threading
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ._errors import CatalogError
+from ._files import read_regular
 from ._paths import _plain_relative
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf")
@@ -38,6 +40,14 @@ def mesh_name_problem(name: str) -> str | None:
     if not name.lower().endswith(MESH_SUFFIXES):
         return f"mesh {name!r} is not a mesh file (expected one of {', '.join(MESH_SUFFIXES)})"
     return None
+
+
+def read_mesh_bytes(path: Path, source: str) -> bytes:
+    """A mesh file's bytes, read only if it is a regular file of at most
+    ``MAX_MESH_BYTES`` (a FIFO or device is never opened for reading). The
+    mesh is then parsed from these bytes, never reopened by name (so a
+    .gltf or .obj reads no other file beside it)."""
+    return read_regular(path, source, CatalogError, MAX_MESH_BYTES, what="the mesh")
 
 
 @dataclass(frozen=True)
@@ -92,10 +102,11 @@ class MeshLibrary:
         if st.st_size > MAX_MESH_BYTES:
             raise CatalogError(f"mesh {name!r} is {st.st_size / 2**20:.0f} MiB; the designer reads meshes of at most "
                                f"{MAX_MESH_BYTES // 2**20} MiB")
+        data = read_mesh_bytes(p, f"mesh {name!r}")
         import trimesh
 
         try:
-            m = trimesh.load(str(p), force="mesh")
+            m = trimesh.load(io.BytesIO(data), file_type=p.suffix.lower()[1:], force="mesh")
             v = np.asarray(m.vertices, dtype=np.float32)
             f = np.asarray(m.faces, dtype=np.uint32)
         except Exception as e:  # trimesh raises many kinds for a bad file
