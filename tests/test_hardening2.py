@@ -151,3 +151,113 @@ def test_a_fifo_at_the_autosave_lock_or_history_does_not_block(tmp_path):
     with pytest.raises(DesignerError, match="not a regular file"):
         _wait_fifo_free(a.check_usable)
     assert _wait_fifo_free(a.keep_in_history) is None
+
+
+# ------------------------------------------- item 3: no writes through links
+SMALL_SET = ROOT / "tests" / "data" / "timor" / "small" / "modules.json"
+
+
+def _cli(*args) -> tuple[int, str, str]:
+    p = subprocess.run([sys.executable, "-m", "designer", *map(str, args)], capture_output=True, text=True,
+                       timeout=120, env=ENV, cwd=ROOT)
+    return p.returncode, p.stdout, p.stderr
+
+
+def _victim(tmp_path: Path) -> Path:
+    v = tmp_path / "elsewhere" / "precious.txt"
+    v.parent.mkdir(parents=True, exist_ok=True)
+    v.write_text("mine")
+    return v
+
+
+def test_import_timor_refuses_a_link_in_its_output_folder_and_leaves_its_target(tmp_path):
+    victim = _victim(tmp_path)
+    out = tmp_path / "out"
+    (out / "generated" / "T").mkdir(parents=True)
+    (out / "generated" / "T" / "t.stl").symlink_to(victim)
+    code, _out, err = _cli("catalog", "import-timor", SMALL_SET, "-o", out / "catalog.json")
+    assert code == 2 and "Traceback" not in err, err
+    assert "generated/T/t.stl" in err and "symbolic link" in err, err
+    assert victim.read_text() == "mine"
+    assert not (out / "catalog.json").exists()  # refused before anything was written
+    assert sorted(p.name for p in (out / "generated").iterdir()) == ["T"]
+
+
+def test_import_timor_refuses_a_linked_folder_in_its_output(tmp_path):
+    victim = _victim(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "generated").symlink_to(victim.parent, target_is_directory=True)
+    code, _out, err = _cli("catalog", "import-timor", SMALL_SET, "-o", out / "catalog.json")
+    assert code == 2 and "generated" in err and "symbolic link" in err and "Traceback" not in err, err
+    assert sorted(p.name for p in victim.parent.iterdir()) == ["precious.txt"] and victim.read_text() == "mine"
+
+
+def test_import_timor_writes_again_over_its_own_output_but_never_through_a_hard_link(tmp_path):
+    from designer.formats import import_timor
+
+    out = tmp_path / "out" / "catalog.json"
+    first = import_timor(SMALL_SET, out)
+    t = out.parent / "generated" / "T" / "t.stl"
+    victim = _victim(tmp_path)
+    made = t.read_bytes()
+    t.unlink()
+    os.link(victim, t)  # an archive can carry hard links too
+    again = import_timor(SMALL_SET, out)  # a re-run replaces its own files...
+    assert [m.name for m in again.meshes] == [m.name for m in first.meshes]
+    assert t.read_bytes() == made and not os.path.samestat(os.stat(t), os.stat(victim))
+    assert victim.read_text() == "mine"  # ...by new files: the other name keeps its content
+
+
+@pytest.mark.parametrize("command", ["export-urdf", "export-mjcf"])
+def test_export_mesh_copies_refuse_a_link_and_leave_its_target(tmp_path, command):
+    victim = _victim(tmp_path)
+    out = tmp_path / "u"
+    (out / "meshes").mkdir(parents=True)
+    (out / "meshes" / "robmat_end.stl").symlink_to(victim)
+    suffix = ".urdf" if command == "export-urdf" else ".xml"
+    code, _out, err = _cli(command, EXAMPLES / "fig3b_ring.json", "-o", out / f"r{suffix}")
+    assert code == 2 and "meshes/robmat_end.stl" in err and "symbolic link" in err and "Traceback" not in err, err
+    assert victim.read_text() == "mine"
+    assert not (out / f"r{suffix}").exists() and sorted(p.name for p in (out / "meshes").iterdir()) == ["robmat_end.stl"]
+    # Without the link the same export writes every file.
+    (out / "meshes" / "robmat_end.stl").unlink()
+    code, _out, err = _cli(command, EXAMPLES / "fig3b_ring.json", "-o", out / f"r{suffix}")
+    assert code == 0, err
+    assert (out / "meshes" / "robmat_end.stl").stat().st_size > 0 and victim.read_text() == "mine"
+
+
+def test_the_searchs_top_folder_refuses_a_link_and_leaves_its_target(tmp_path):
+    from designer.explore import parse_task, search
+    from designer.model import DesignerError, builtin_catalog
+
+    task = parse_task({"format": "modular-designer/task", "version": 1, "targets": [
+        {"name": "a", "position": [0.15, 0.0, 0.2], "tolerance": 0.05}], "modules": {"robmat": 2}, "twists": 0},
+        "t")
+    res = search(task, builtin_catalog(), tmp_path / "r.jsonl", top=2, workers=1, progress=False)
+    assert res.top_files
+    name = Path(res.top_files[0]["design_file"]).name
+    victim = _victim(tmp_path)
+    top = tmp_path / "top"
+    top.mkdir()
+    (top / name).symlink_to(victim)
+    with pytest.raises(DesignerError, match=rf"{name}: is a symbolic link"):
+        search(task, builtin_catalog(), tmp_path / "r.jsonl", top=2, workers=1, progress=False, top_dir=top)
+    assert victim.read_text() == "mine" and sorted(p.name for p in top.iterdir()) == [name]
+
+
+def test_output_folder_refuses_special_files_and_bad_names(tmp_path):
+    from designer.model._files import OutputFolder, UnsafeOutput
+
+    out = OutputFolder(tmp_path / "o")
+    (tmp_path / "o").mkdir()
+    os.mkfifo(tmp_path / "o" / "p.json")
+    with pytest.raises(UnsafeOutput, match="p.json: is a FIFO"):
+        out.check(["p.json"])
+    with pytest.raises(UnsafeOutput, match="p.json: is a FIFO"):
+        _wait_fifo_free(lambda: out.write_text("p.json", "x"))
+    for bad in ("../x.json", "/abs.json", "a/./b", ""):
+        with pytest.raises(UnsafeOutput, match="relative path"):
+            out.write_text(bad, "x")
+    assert out.write_text("a/b/c.json", "x").read_text() == "x"
+    assert stat.S_ISFIFO(os.lstat(tmp_path / "o" / "p.json").st_mode)

@@ -102,17 +102,18 @@ def _export_with_meshes(a, export):
     files to write beside it by name) and write them. Without --mesh-dir the
     meshes travel with the files: each is copied beside them (meshes/) from
     where it lies in the trusted folders. Returns the design and the result."""
+    from ..model._files import OutputFolder
+    from ..model._meshes import MAX_MESH_BYTES
+
     d = _load(a.file, a.catalog)
     out = Path(a.output)
+    target = OutputFolder(out.parent, DesignerError)  # new files only: no link followed, none written through
     copied: list[Path] = []
+    chosen: dict[str, Path] = {}
     if a.mesh_dir:
         res, extra = export(d, mesh_dir=a.mesh_dir)
     else:
-        import shutil
-
         library = _meshes(a.catalog)
-        folder = out.resolve().parent / "meshes"
-        chosen: dict[str, Path] = {}
 
         def filename(name: str) -> str:
             try:
@@ -122,15 +123,13 @@ def _export_with_meshes(a, export):
             return f"meshes/{name}"
 
         res, extra = export(d, mesh_filename=filename)
-        for name, src in sorted(chosen.items()):
-            dst = folder / name
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(src, dst)
-            copied.append(dst)
-    out.write_text(res.xml)
+    target.check([out.name, *(f"meshes/{name}" for name in chosen), *extra])  # a link at any: nothing written
+    for name, src in sorted(chosen.items()):
+        copied.append(target.copy_from(f"meshes/{name}", src, DesignerError, MAX_MESH_BYTES))
+    target.write_text(out.name, res.xml)
     print(f"wrote {a.output}" + (f" and {len(copied)} meshes in {out.parent / 'meshes'}/" if copied else ""))
     for name, (text, what) in extra.items():
-        (out.parent / name).write_text(text)
+        target.write_text(name, text)
         print(f"wrote {out.parent / name} ({what})")
     return d, res
 

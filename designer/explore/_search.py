@@ -33,7 +33,7 @@ from typing import Callable
 
 from ..formats import design_document, dumps, load, parse_design_document
 from ..model import DesignerError
-from ..model._files import open_append, open_regular
+from ..model._files import OutputFolder, open_append, open_regular
 from ._enumerate import enumerate_robots
 from ._evaluate import evaluate_batch, rank_key, task_key
 from ._task import TaskDocument, task_catalog
@@ -343,7 +343,12 @@ def _ends_with_newline(path: Path) -> bool:
 def write_top(records: list[dict], folder: Path, catalog, task: TaskDocument) -> list[dict]:
     """The best records as design files (joint values at the first target's
     solution) and, per target, a joint-values file for ``designer fk --q``."""
-    folder.mkdir(parents=True, exist_ok=True)
+    target = OutputFolder(folder, DesignerError)  # new files only: no link followed, none written through
+    names = [f"rank{rank}_{rec['hash']}" for rank, rec in enumerate(records, 1)]
+    target.check([f"{n}.json" for n in names]
+                 + [f"{n}_q_{t['target']}.json" for n, rec in zip(names, records) for t in rec["targets"]])
+    if not records:
+        target.root.mkdir(parents=True, exist_ok=True)
     out = []
     for rank, rec in enumerate(records, 1):
         d = parse_design_document(rec["design"], f"candidate {rec['hash']}", catalog)
@@ -351,14 +356,12 @@ def write_top(records: list[dict], folder: Path, catalog, task: TaskDocument) ->
         if first is not None:
             d = d.set_joint_values(first["q"])
         name = f"rank{rank}_{rec['hash']}"
-        path = folder / f"{name}.json"
-        path.write_text(dumps(design_document(d, title=f"rank {rank} for {task.title or 'the task'}",
-                                              notes=json.dumps(rec["score"]))))
+        path = target.write_text(f"{name}.json", dumps(design_document(
+            d, title=f"rank {rank} for {task.title or 'the task'}", notes=json.dumps(rec["score"]))))
         qfiles = {}
         for t in rec["targets"]:
             if t["q"] is not None:
-                qp = folder / f"{name}_q_{t['target']}.json"
-                qp.write_text(json.dumps(t["q"], indent=2) + "\n")
+                qp = target.write_text(f"{name}_q_{t['target']}.json", json.dumps(t["q"], indent=2) + "\n")
                 qfiles[t["target"]] = str(qp)
         load(path, catalog=catalog)  # it reads back with every editor check
         out.append({"rank": rank, "hash": rec["hash"], "modules": rec["modules"], "score": rec["score"],

@@ -31,10 +31,11 @@ mapping is in docs/timor.md.
 
 from __future__ import annotations
 
+import io
 import json
 import math
+import os
 import re
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,7 +51,9 @@ from ..model import (
     load_catalog_file,
 )
 from ..model._catalog import DEFAULT_MATES
-from ..model._limits import check_size, json_depth, read_text
+from ..model._files import OutputFolder, read_regular
+from ..model._limits import json_depth, read_text
+from ..model._meshes import read_mesh_bytes
 from ..model._paths import _plain_relative
 
 __all__ = [
@@ -240,8 +243,7 @@ def read_wrl(path: Path) -> list[tuple[np.ndarray, np.ndarray]]:
     ``Mesh.read_wrl`` reads them (its convex decompositions, made with
     boundingmesh): one (vertices, triangles) pair per Shape; polygons are
     split into fans."""
-    check_size(path.stat().st_size, str(path), CatalogError)
-    text = path.read_text(errors="replace")
+    text = read_regular(path, str(path), CatalogError, limits.file_bytes).decode("utf-8", errors="replace")
     if not text.startswith("#VRML V2.0"):
         raise CatalogError(f"{path.name}: not a VRML 2.0 file (expected '#VRML V2.0 utf8' on its first line)")
     out = []
@@ -284,19 +286,20 @@ class MeshOut:
     vertices: np.ndarray | None = None
     faces: np.ndarray | None = None
 
-    def write(self, folder: Path, sources: frozenset = frozenset()) -> Path:
-        dst = folder / self.name
-        dst.parent.mkdir(parents=True, exist_ok=True)
+    def write(self, out: OutputFolder, sources: frozenset = frozenset()) -> Path:
+        """Write the mesh into ``out`` (a new file: no link followed)."""
         if self.source is not None:
-            if not (dst.exists() and dst.resolve() == self.source.resolve()):  # else: in place already
-                shutil.copyfile(self.source, dst)
-        else:
-            if dst.resolve() in sources:
-                raise CatalogError(f"{dst}: the import would write a mesh it makes over one of the set's own files")
-            import trimesh
+            here = out.has_regular(self.name)
+            if here is not None and os.path.samefile(here, self.source):
+                return here  # the set's own file, in place already
+            return out.copy_from(self.name, self.source, CatalogError, MAX_MESH_BYTES)
+        here = out.has_regular(self.name)
+        if here is not None and here.resolve() in sources:
+            raise CatalogError(f"{here}: the import would write a mesh it makes over one of the set's own files")
+        import trimesh
 
-            trimesh.Trimesh(self.vertices, self.faces, process=False).export(str(dst), file_type="stl")
-        return dst
+        data = trimesh.Trimesh(self.vertices, self.faces, process=False).export(file_type="stl")
+        return out.write_bytes(self.name, data)
 
 
 @dataclass
@@ -319,10 +322,11 @@ class TimorImport:
         under the set's own names (relative to its mesh folder), the meshes
         the import makes under ``generated/``."""
         output = Path(output)
-        output.parent.mkdir(parents=True, exist_ok=True)
+        out = OutputFolder(output.parent, CatalogError)
+        out.check([output.name, *(m.name for m in self.meshes)])  # a link at any name: refused, nothing written
         sources = frozenset(m.source.resolve() for m in self.meshes if m.source is not None)
-        written = [m.write(output.parent, sources) for m in self.meshes]
-        output.write_text(compact_json(self.document) + "\n")
+        written = [m.write(out, sources) for m in self.meshes]
+        out.write_text(output.name, compact_json(self.document) + "\n")
         return written
 
 
@@ -417,8 +421,10 @@ class _Converter:
             else:
                 import trimesh
 
+                data = read_mesh_bytes(g.file, f"{where}: mesh {g.rel!r}")
                 try:
-                    m = trimesh.load(str(g.file), force="mesh", process=False)
+                    m = trimesh.load(io.BytesIO(data), file_type=g.file.suffix.lower()[1:], force="mesh",
+                                     process=False)
                     pieces = [(np.asarray(m.vertices, dtype=float), np.asarray(m.faces, dtype=np.int64))]
                 except Exception as e:  # trimesh raises many kinds for a file it cannot read
                     raise CatalogError(f"{where}: mesh {g.rel!r} cannot be read ({type(e).__name__}: {e})") from None
