@@ -145,6 +145,8 @@ class Session:
         self._derived: dict[str, object] = {}
         self._metrics_cache: dict[tuple, dict] = {}
         self._metrics_lock = threading.Lock()
+        self._prepared: dict = {}  # (id(content), name) -> (content, catalog, Design or error): read_upload
+        self._prepared_lock = threading.Lock()
         self.warnings: list[str] = []
         self._warning_listeners: list[Callable[[str], None]] = []
         self.title: str | None = None
@@ -356,9 +358,30 @@ class Session:
         self.check_meshes(design, source)
         return self.replace(design, description or f"open {source}")
 
+    def read_upload(self, content: bytes, name: str) -> None:
+        """Read and check an upload ahead of :meth:`load_bytes` (no lock
+        held: the app does it off its event worker, so a large file does not
+        hold the other pages up); ``load_bytes`` of the same bytes then uses
+        the result, or raises the same error."""
+        try:
+            result: Design | Exception = load(content, name, catalog=self.catalog)
+        except DesignerError as e:
+            result = e
+        with self._prepared_lock:
+            self._prepared[(id(content), name)] = (content, self.catalog, result)
+            while len(self._prepared) > 4:  # uploads whose action never ran (a page gone): forget the oldest
+                self._prepared.pop(next(iter(self._prepared)))
+
     def load_bytes(self, content: bytes, name: str) -> Design:
         """Open an uploaded design or AIM JSON file; a bad one changes nothing."""
-        d = load(content, name, catalog=self.catalog)
+        with self._prepared_lock:
+            hit = self._prepared.pop((id(content), name), None)
+        if hit is not None and hit[0] is content and hit[1] is self.catalog:
+            if isinstance(hit[2], Exception):
+                raise hit[2]
+            d = hit[2]
+        else:
+            d = load(content, name, catalog=self.catalog)
         return self.open_design(d, name)
 
     def load_path(self, path: str | Path) -> Design:

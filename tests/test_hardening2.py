@@ -261,3 +261,40 @@ def test_output_folder_refuses_special_files_and_bad_names(tmp_path):
             out.write_text(bad, "x")
     assert out.write_text("a/b/c.json", "x").read_text() == "x"
     assert stat.S_ISFIFO(os.lstat(tmp_path / "o" / "p.json").st_mode)
+
+
+# -------------------------------------------- item 4: no page starves others
+def test_a_page_flooding_attach_clicks_does_not_starve_a_second_pages_slider():
+    """A hostile page sends 3000 Attach clicks as fast as the socket takes
+    them; the second page's slider moves and clicks are still acknowledged
+    promptly, and the hostile page is told its extra clicks were ignored."""
+    from designer.testing import DesignerHarness
+
+    with DesignerHarness(timeout=60) as h:
+        victim, hostile = h.page(), h.page()
+        for p in (victim, hostile):
+            def ready(p=p):
+                return p.client.gui_all_by_label("Attach", type="button") and p._acks() >= 0
+
+            p.client.wait_for(lambda *_: ready(), timeout=60)
+        axis = h.session.design.layout.axis_names[0]
+        ports = hostile.free_port_markers()
+        hostile.click_port(*ports[0])
+        for _ in range(3000):
+            hostile.client.click_button("Attach", force=True)
+        el = victim.client.gui_by_label(axis, type="slider")
+        times = []
+        for k in range(10):
+            n = victim._acks()
+            t0 = time.monotonic()
+            if k % 3 == 2:
+                victim.client.click_button("Clear selection")
+            else:
+                victim.client.set_gui_value(el, float(5 + k))
+            victim.client.wait_for(lambda: victim._acks() > n, timeout=30)
+            times.append(time.monotonic() - t0)
+        assert max(times) < 2.0 and sorted(times)[8] < 1.0, times  # was: behind every queued click (minutes)
+        hostile.client.wait_for(lambda: any("too many actions at once" in n.body
+                                            for n in hostile.client.all_notifications), timeout=30)
+        assert h.app.events.dropped > 2000
+        h.app.events.stop(1.0)  # the hostile page's 32 waiting clicks need not be applied

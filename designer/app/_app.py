@@ -110,7 +110,7 @@ class DesignerApp:
         self._panels: dict[int, ClientPanel] = {}
         self._derived: tuple | None = None  # (design, (metrics, graph svg, canonical hash))
         self._example_hashes: dict[str, tuple[float, str | None]] = {}  # example -> (mtime, hash)
-        self.events = EventWorker(self._handle_events)
+        self.events = EventWorker(self._handle_events, on_overflow=self._too_many_actions)
         self.targets_shown = True
         self._target_nodes: list = []
         self.explorer = Explorer(lambda: self.session.catalog, self.examples_dir / "tasks" if self.examples_dir else None,
@@ -167,6 +167,21 @@ class DesignerApp:
 
     async def _client_disconnected(self, client: viser.ClientHandle) -> None:
         self.events.submit(PageEvent("disconnect", client.client_id, acknowledge=False))
+
+    def _too_many_actions(self, cid: int, bound: int) -> None:
+        """A page sent actions faster than they are applied (more than
+        ``bound`` waiting): tell it, once per burst, how many were ignored."""
+
+        def tell() -> None:
+            n = self.events.take_dropped(cid)
+            with self.session.lock:
+                panel = self._panels.get(cid)
+                if panel is not None and n:
+                    panel.message(f"too many actions at once: {bound} actions of this page were waiting, so the "
+                                  f"designer ignored {n} more (at most {bound} wait per page, see docs/limits.md); "
+                                  "wait for the page to catch up", warning=True)
+
+        self.events.schedule(("overflow", cid), 0.5, tell)
 
     def _port_clicked(self, event, module: str, port: int) -> None:
         if event.client is not None:

@@ -13,6 +13,16 @@ While events queue up, consecutive slider moves are merged (the newest
 value of each slider wins), so a burst of moves from many browsers costs
 one edit and one page update, not one each: the page follows the newest
 value instead of replaying every stale one.
+
+No page starves the others (docs/limits.md): the worker takes, in each
+round, every page's queued moves but at most one action (a click, an
+upload) of each page, in arrival order; the rest of a page's events wait
+for the next round, in their order. At most ``MAX_WAITING_ACTIONS`` actions
+of one page wait; more are dropped and ``on_overflow(client_id, dropped)``
+says so (the page is told). An action may carry a ``prepare`` step (an
+upload's reading and checking) that runs on a thread of its own, without
+any lock; the action is applied, in its page's order, once it is ready, and
+meanwhile the other pages' events go on.
 """
 
 from __future__ import annotations
@@ -26,6 +36,9 @@ from typing import Any, Callable, Sequence
 
 JOB_START_DELAY_S = 0.03
 """Views computed off the edit path start this long after the edit."""
+MAX_WAITING_ACTIONS = 32
+"""Actions (clicks, uploads) of one page that may wait to be applied; more
+are dropped, and the page is told (docs/limits.md)."""
 
 
 @dataclass(eq=False)
@@ -39,6 +52,8 @@ class PageEvent:
     value: float | None = None  # "slider": the value the browser sent
     acknowledge: bool = True  # count it in the page's event counter
     extra: dict = field(default_factory=dict)
+    prepare: Callable[[], Any] | None = None  # "action": work done off the worker, before ``run``
+    ready: bool = True  # False while ``prepare`` runs
 
 
 class EventWorker:
@@ -50,8 +65,16 @@ class EventWorker:
     not yet taken by the handler (a page update must not overwrite a value
     the user has just sent)."""
 
-    def __init__(self, handle: Callable[[Sequence[PageEvent]], None], *, name: str = "designer-events"):
+    def __init__(self, handle: Callable[[Sequence[PageEvent]], None], *, name: str = "designer-events",
+                 on_overflow: Callable[[int, int], Any] | None = None,
+                 max_waiting_actions: int = MAX_WAITING_ACTIONS):
         self._handle = handle
+        self._on_overflow = on_overflow
+        self.max_waiting_actions = max_waiting_actions
+        self._waiting_actions: dict[int, int] = {}  # client -> actions queued
+        self._dropped: dict[int, int] = {}  # client -> actions dropped since it was last told
+        self.dropped = 0
+        self._prepare_pool = None
         self._queue: deque[PageEvent] = deque()
         self._cond = threading.Condition()
         self._pending: dict[tuple[int, Any], int] = {}
@@ -67,14 +90,57 @@ class EventWorker:
         self._thread.start()
 
     def submit(self, event: PageEvent) -> None:
+        tell = None
         with self._cond:
             if self._stopped:
                 return
-            self._queue.append(event)
+            if event.kind == "action":
+                cid = event.client_id
+                if self._waiting_actions.get(cid, 0) >= self.max_waiting_actions:
+                    self.dropped += 1
+                    n = self._dropped[cid] = self._dropped.get(cid, 0) + 1
+                    if n == 1:
+                        tell = cid
+                else:
+                    self._waiting_actions[cid] = self._waiting_actions.get(cid, 0) + 1
+                    event = self._start_prepare(event)
+                    self._queue.append(event)
+            else:
+                self._queue.append(event)
             if event.kind in ("slider", "drag"):
                 k = (event.client_id, event.key)
                 self._pending[k] = self._pending.get(k, 0) + 1
             self._cond.notify()
+        if tell is not None and self._on_overflow is not None:
+            self._on_overflow(tell, self.max_waiting_actions)
+
+    def take_dropped(self, client_id: int) -> int:
+        """How many actions of the page were dropped since this was last asked (and forget them)."""
+        with self._cond:
+            return self._dropped.pop(client_id, 0)
+
+    def _start_prepare(self, event: PageEvent) -> PageEvent:
+        """Run ``event.prepare`` off the worker; the event waits until it is done (lock held)."""
+        if event.prepare is None:
+            return event
+        from concurrent.futures import ThreadPoolExecutor
+
+        if self._prepare_pool is None:
+            self._prepare_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="designer-prepare")
+        event.ready = False
+        prepare = event.prepare
+
+        def job():
+            try:
+                prepare()
+            except Exception:  # noqa: BLE001 - run() meets the problem again and reports it
+                pass
+            with self._cond:
+                event.ready = True
+                self._cond.notify_all()
+
+        self._prepare_pool.submit(job)
+        return event
 
     def schedule(self, key: Any, delay: float, fn: Callable[[], Any], *, background: bool = False) -> None:
         """Run ``fn()`` on the worker ``delay`` seconds from now; scheduling
@@ -177,9 +243,8 @@ class EventWorker:
             while True:
                 if self._stopped:
                     return None
-                if self._queue:
-                    batch = list(self._queue)
-                    self._queue.clear()
+                batch = self._fair_batch()
+                if batch:
                     # Taken events are no longer pending: the handler applies them now.
                     for ev in batch:
                         if ev.kind in ("slider", "drag"):
@@ -197,6 +262,32 @@ class EventWorker:
                     return [], due
                 wait = min((t for t, _ in self._timers.values()), default=None)
                 self._cond.wait(None if wait is None else max(0.0, wait - time.monotonic()))
+
+    def _fair_batch(self) -> list[PageEvent]:
+        """Take, in arrival order, every queued event but: at most one action
+        of each page, none that is still being prepared, and nothing of a
+        page after one of its events that waits (its order is kept)."""
+        if not self._queue:
+            return []
+        batch: list[PageEvent] = []
+        keep: deque[PageEvent] = deque()
+        held: set[int] = set()  # pages whose remaining events wait for the next round
+        for ev in self._queue:
+            cid = ev.client_id
+            if cid in held or not ev.ready:
+                held.add(cid)
+                keep.append(ev)
+                continue
+            batch.append(ev)
+            if ev.kind == "action" and cid >= 0:
+                held.add(cid)
+                n = self._waiting_actions.get(cid, 0) - 1
+                if n > 0:
+                    self._waiting_actions[cid] = n
+                else:
+                    self._waiting_actions.pop(cid, None)
+        self._queue = keep
+        return batch
 
     def _loop(self) -> None:
         while True:
@@ -221,6 +312,7 @@ class EventWorker:
         with self._cond:
             self._stopped = True
             self._queue.clear()
+            self._waiting_actions.clear()
             self._cond.notify_all()
         if self._thread is not threading.current_thread():
             self._thread.join(timeout)

@@ -162,7 +162,8 @@ class ClientPanel:
         async def record_upload(event) -> None:
             if event.client is not None:
                 f = upload.value  # this upload's file, read as it arrives
-                app.events.submit(PageEvent("action", cid, run=lambda: self._on_upload(f)))
+                app.events.submit(PageEvent("action", cid, run=lambda: self._on_upload(f),
+                                            prepare=lambda: app.session.read_upload(f.content, f.name)))
 
         upload.on_upload(record_upload)
         on(self.example_btn, self._open_example)
