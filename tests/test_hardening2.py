@@ -14,7 +14,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -115,11 +114,17 @@ def _wait_fifo_free(fn, timeout: float = 10.0):
 
 
 def test_every_reader_refuses_a_fifo_at_once_naming_it(tmp_path):
-    from designer.formats import load
-    from designer.model import CatalogError, DesignerError, FileFormatError, MeshLibrary, load_catalog_file
-    from designer.explore import load_task
-    from designer.examples import example_files
     from designer.app._explorer import Explorer
+    from designer.examples import example_files
+    from designer.explore import load_task
+    from designer.formats import load
+    from designer.model import (
+        CatalogError,
+        DesignerError,
+        FileFormatError,
+        MeshLibrary,
+        load_catalog_file,
+    )
 
     fifo = tmp_path / "pipe.json"
     os.mkfifo(fifo)
