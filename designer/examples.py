@@ -99,15 +99,33 @@ EXAMPLES = {
 
 def default_design() -> Design:
     """The design the designer opens on: the paper's Fig. 3(b) ring, standing
-    on a floor (a new design has one: the plane under its root module)."""
-    from .model import new_design_environment
+    on a floor (as examples/fig3b_ring.json: the plane under its root module)."""
+    return on_floor(fig3b_ring())
 
-    return fig3b_ring().with_environment(new_design_environment())
+
+def on_floor(d: Design) -> Design:
+    """``d`` standing on a floor (what the checks see; issue 17): the plane
+    under its root module ('auto') when nothing then reaches below it, else
+    the plane at the lowest point of the design at its pose (a chain whose
+    links hang below its root lies on them), to the 0.1 mm below."""
+    import math
+
+    from .model import Environment, Floor, new_design_environment
+    from .physics import collisions, floor_height
+
+    on = d.with_environment(new_design_environment())
+    z = floor_height(on)
+    deepest = max((c.depth_m for c in collisions(on)
+                  if any(getattr(r, "is_floor", False) for r in (c.a, c.b))), default=None)
+    if deepest is None or z is None:
+        return on
+    low = math.floor((z - deepest) * 1e4) / 1e4
+    return d.with_environment(Environment(floor=Floor(z=low), obstacles=d.env.obstacles))
 
 
 def example_document(name: str, *, aim: bool = False) -> dict:
     build, title, notes = EXAMPLES[name]
-    d = build()
+    d = on_floor(build())
     return aim_document(d, title=title, notes=notes) if aim else design_document(d, title=title, notes=notes)
 
 
@@ -132,4 +150,4 @@ def write_examples(folder: Path | None = None) -> list[Path]:
 
 
 __all__ = ["EXAMPLES", "EXAMPLES_DIR", "default_design", "example_files", "fig3b_ring", "fig4_chain",
-           "fig5_platforms", "load", "write_examples"]
+           "fig5_platforms", "load", "on_floor", "write_examples"]

@@ -89,9 +89,10 @@ def test_a_mesh_obstacle_from_the_trusted_folders_is_added_drawn_and_checked():
 def test_opening_a_design_without_a_floor_says_so_and_where_to_add_one():
     with DesignerHarness() as h:  # the default design stands on a floor
         page = h.page()
-        page.open_example("fig4_two_chain")  # a file from before surroundings: loaded as it is
+        # A file from before surroundings: loaded as it is (the shipped examples all have a floor).
+        page.upload("old.json", dumps(design_document(fig4_chain(1))).encode())
         assert h.session.design.environment is None or h.session.design.environment.floor is None
-        assert "opened example fig4_two_chain; it stands on no floor: the Surroundings tab adds one" in page.status()
+        assert "opened old.json; it stands on no floor: the Surroundings tab adds one" in page.status()
         page.set_floor("under the root module")
         doc = h.session.design
         page.upload("with_floor.json", dumps(design_document(doc)).encode())

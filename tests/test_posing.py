@@ -214,7 +214,8 @@ def test_the_workspace_view_samples_draws_and_clears():
         pts, cols = w["cloud_points"], w["cloud_colors"]
         assert pts.shape == (w["points"], 3) and cols.shape == (w["points"], 3)
         assert len({tuple(c) for c in cols}) > 20  # coloured by manipulability, not one colour
-        assert w["volume_cm3"] == pytest.approx(convex_hull_volume(pts) * 1e6, rel=1e-3)
+        # The page gives 3 significant figures (issue 17).
+        assert w["volume_cm3"] == pytest.approx(convex_hull_volume(pts) * 1e6, rel=5e-3)
         assert "manipulability" in w["text"]
         # Every point is reachable: at least as high as the floor, within the arm's reach of its base.
         base = page.link_pose("m1", "base")[:3, 3]

@@ -41,7 +41,7 @@ from designer.formats._timor import (
     read_wrl,
     timor_root_pose,
 )
-from designer.model import default_mesh_library
+from designer.model import default_mesh_library, new_design_environment
 from designer.physics import CollisionModel, collisions
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -669,7 +669,7 @@ EXAMPLE = ROOT / "examples" / "improv_arm.json"
 def test_improv_example_is_built_by_the_designers_edits():
     assert EXAMPLE.read_text() == dumps(improv_arm_document())
     d = load(EXAMPLE)
-    assert d == improv_arm()
+    assert d == improv_arm().with_environment(new_design_environment())  # it stands on the floor under its base
     assert [m.type for m in d.modules] == ["improv_base"] + [f"improv_{t}" for _, t in IMPROV_ARM]
     assert all(c.twist == 0 and c.a.port == 2 and c.b.port == 1 for c in d.connections)
     model = model_of(d)

@@ -48,11 +48,14 @@ from ..model import DesignerError, LinkRef, model_of
 from ..motion import solve_ik
 from ..motion._ik import _closure_rows, moving_axes
 from ._events import PageEvent
-from ._markup import Md, add_markdown, esc, show
+from ._markup import Html, Md, add_html, add_markdown, esc, html_esc, show
 from ._page import Page
 
 HANDLE = "/posing/tool_handle"
 CLOUD = "/posing/workspace"
+HULL = "/posing/workspace_hull"
+HULL_COLOR = (90, 140, 220)
+HULL_OPACITY = 0.25
 DRAG_KEY = ("tool",)
 NO_TOOL = "(none)"
 DEFAULT_SAMPLES = 3000
@@ -158,6 +161,24 @@ def colormap(values: np.ndarray) -> np.ndarray:
     return np.round(_STOPS[k] * (1 - f) + _STOPS[k + 1] * f).astype(np.uint8)
 
 
+def volume_text(m3: float) -> str:
+    """A volume to 3 significant figures, in litres below a cubic metre, else in m^3."""
+    def sig3(x: float) -> str:
+        t = f"{x:#.3g}"
+        return t.rstrip(".") if "e" not in t else f"{x:.3g}"
+    return f"{sig3(m3)} m^3" if m3 >= 1.0 else f"{sig3(m3 * 1000.0)} L"
+
+
+def colorbar_html(top: float, label: str = "manipulability") -> Html:
+    """The cloud's colour scale (viridis, 0 .. ``top``) as a bar with its end values."""
+    stops = ", ".join(f"rgb({r:.0f},{g:.0f},{b:.0f}) {100 * k / (len(_STOPS) - 1):.0f}%"
+                      for k, (r, g, b) in enumerate(_STOPS))
+    return Html(f'<div class="workspace-colorbar" style="font-size:11px">'
+                f'<div style="height:10px;border-radius:2px;background:linear-gradient(to right, {stops})"></div>'
+                f'<div style="display:flex;justify-content:space-between"><span>0</span>'
+                f'<span>{html_esc(label)}</span><span>{html_esc(f"{top:.3g}")}</span></div></div>')
+
+
 def _path_signature(d, model, link: int) -> tuple:
     """What the tool's degrees of freedom depend on: the modules (and types)
     and connections from the root to it, and the loops through joints its
@@ -193,6 +214,8 @@ class PosingTab:
         self._ws_cloud = None
         self._ws_for = None  # (structure, ref, env) the cloud shows
         self._ws_text = Md("")
+        self._ws_hull = None  # (vertices, faces) of the cloud's convex hull
+        self._hull_node = None
         self.tool_md = add_markdown(gui, Md("**Tool**: choose an end-effector and show its handle, then drag it "
                                             "in the 3-D view."))
         self.tool_dd = gui.add_dropdown("End-effector", (NO_TOOL,), initial_value=NO_TOOL)
@@ -202,6 +225,9 @@ class PosingTab:
                                             hint="Match only the tool's position (set when the axes that move it "
                                                  "give fewer than 6 degrees of freedom)")
         self.ws_md = add_markdown(gui, Md("**Workspace**: not sampled."))
+        self.ws_bar = add_html(gui, Html(""), visible=False)
+        self.hull_cb = gui.add_checkbox("Show the hull", False,
+                                        hint="The convex hull of the sampled positions (its volume is the one given)")
         self.samples_n = gui.add_number("Workspace samples", DEFAULT_SAMPLES, min=100, max=MAX_SAMPLES, step=100)
         self.sample_btn = gui.add_button("Sample the workspace",
                                          hint="Sample the end-effector's reachable positions (collision-free)")
@@ -211,6 +237,7 @@ class PosingTab:
         on(self.handle_cb, lambda: self._place_handle(self.app.session.design), "on_update")
         on(self.position_cb, lambda: None, "on_update")
         on(self.samples_n, lambda: None, "on_update")
+        on(self.hull_cb, self._show_hull, "on_update")
         on(self.sample_btn, self._start_sampling)
         on(self.clear_btn, lambda: self.clear_workspace("cleared."))
 
@@ -447,7 +474,23 @@ class PosingTab:
         if self._ws_cloud is not None:
             self._ws_cloud.remove()
             self._ws_cloud = None
+        self._ws_hull = None
+        self._show_hull()
+        if self.ws_bar.visible:
+            self.ws_bar.visible = False
         show(self.ws_md, Md("**Workspace**: ") + why)
+
+    def _show_hull(self) -> None:
+        """The hull drawn while 'Show the hull' is ticked and the cloud has one."""
+        want = bool(self.hull_cb.value) and self._ws_hull is not None
+        if want and self._hull_node is None:
+            v, f = self._ws_hull
+            self._hull_node = self.panel.client.scene.add_mesh_simple(
+                HULL, v, f, color=HULL_COLOR, opacity=HULL_OPACITY, flat_shading=True, cast_shadow=False,
+                receive_shadow=False)
+        elif not want and self._hull_node is not None:
+            self._hull_node.remove()
+            self._hull_node = None
 
     def _start_sampling(self) -> None:
         if self._ws_running:
@@ -488,7 +531,19 @@ class PosingTab:
                                   batch=max(100, n // 10), progress=progress, keep_q=True, collision_model=cm)
             axes = [model.axis_names.index(a) for a in ws.sampled_axes]
             manip = position_manipulability(model, link, ws.q_samples, axes)
-            return ws, manip
+            hull = None
+            if ws.n_points >= 4 and ws.hull_volume:
+                try:
+                    from scipy.spatial import ConvexHull
+
+                    h = ConvexHull(ws.points)
+                    used = np.unique(h.simplices)
+                    remap = np.full(ws.points.shape[0], -1, dtype=np.int64)
+                    remap[used] = np.arange(used.size)
+                    hull = (ws.points[used].astype(np.float32), remap[h.simplices].astype(np.uint32))
+                except Exception:  # noqa: BLE001 - no hull to draw (degenerate, or scipy missing)
+                    hull = None
+            return ws, manip, hull
 
         self.app.events.run_off_worker(compute, lambda result: self._show_workspace(gen, d, ref, result), long=True)
 
@@ -509,7 +564,7 @@ class PosingTab:
         if _structure(now) != _structure(d) or ref != self.ref:
             show(self.ws_md, Md("**Workspace**: cleared: the design changed."))
             return
-        ws, manip = result
+        ws, manip, self._ws_hull = result
         colors = colormap(manip) if ws.n_points else np.zeros((0, 3), dtype=np.uint8)
         if ws.n_points:
             self._ws_cloud = self.panel.client.scene.add_point_cloud(
@@ -517,16 +572,20 @@ class PosingTab:
                 point_shape="circle", point_shading="flat")
         self._ws_for = (_structure(d), ref, d.env)
         vol = ws.hull_volume
-        vol_text = "unknown (no convex hull: scipy is missing)" if vol is None else f"{vol * 1e6:.1f} cm^3"
+        vol_text = "unknown (no convex hull: scipy is missing)" if vol is None else volume_text(vol)
         dropped = f" ({ws.n_colliding} colliding dropped)" if ws.n_colliding is not None else \
             " (not checked for collisions: the design has no collision shapes)"
         lines = [f"**Workspace** of {esc(tool_label(d, ref))}: {ws.n_points} points from {ws.n_samples} samples{dropped}, "
                  f"hull volume {vol_text}."]
         if ws.n_points:
             lines.append(f"Colour: manipulability of the tool's position over {len(ws.sampled_axes)} sampled axes, "
-                         f"dark blue (low) to yellow (high, {float(manip.max()):.3g})."
+                         f"dark blue (low) to yellow (high, {float(manip.max()):.3g}): the bar below."
                          + (" Loop axes held at their current values." if ws.loops == "hold" else ""))
         self._ws_text = Md("\n\n".join(lines))
+        if ws.n_points:
+            show(self.ws_bar, colorbar_html(float(manip.max())))
+            self.ws_bar.visible = True
+        self._show_hull()
         show(self.ws_md, self._ws_text + (STALE_NOTE if d.env != now.env else Md("")))
 
 
@@ -546,9 +605,10 @@ def parse_workspace_summary(text: str) -> dict:
         out["points"], out["samples"] = int(m.group(1)), int(m.group(2))
     m = re.search(r"\((\d+) colliding dropped\)", text)
     out["colliding"] = int(m.group(1)) if m else None
-    m = re.search(r"hull volume ([\d.]+) cm\^3", text)
-    out["volume_cm3"] = float(m.group(1)) if m else None
+    m = re.search(r"hull volume ([\d.]+(?:e[-+]?\d+)?) (L|m\^3)", text)
+    out["volume_cm3"] = float(m.group(1)) * (1000.0 if m.group(2) == "L" else 1e6) if m else None
     return out
 
 
-__all__ = ["PosingTab", "end_effectors", "parse_tool_status", "parse_workspace_summary", "tool_label"]
+__all__ = ["PosingTab", "colorbar_html", "end_effectors", "parse_tool_status", "parse_workspace_summary", "tool_label",
+           "volume_text"]

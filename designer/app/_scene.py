@@ -44,6 +44,7 @@ OBSTACLE_OPACITY = 0.4
 FLOOR_COLOR = (150, 150, 150)
 ROOT = "/design"
 MESHES = "/design_meshes"
+GRID = "/grid"
 
 
 def shape_mesh(shape, meshes=None):
@@ -129,7 +130,10 @@ class SceneView:
         self._env: dict[str, tuple[object, object, tuple]] = {}  # name -> (handle, shape, T_world)
         server.scene.add_frame(ROOT, show_axes=False)
         server.scene.add_frame(MESHES, show_axes=False)
-        server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, position=(0.0, 0.0, -0.026))
+        # The grid (and the shadows it receives) is drawn at the floor the checks
+        # use, and not at all when the design has none (sync_environment).
+        self._grid = server.scene.add_grid(GRID, width=2.0, height=2.0, cell_size=0.05, visible=False)
+        self._grid_z: float | None = None
 
     # --------------------------------------------------------- structure
     def sync(self, design: Design, poses: np.ndarray) -> None:
@@ -310,6 +314,7 @@ class SceneView:
         scene = self.server.scene
         env = design.env
         want: dict[str, tuple[object, tuple]] = {}
+        z = None
         if env.floor is not None:
             z = env.floor.z if env.floor.z != "auto" else floor_height(design, self.meshes)
             if z is not None:
@@ -318,6 +323,12 @@ class SceneView:
                 T = np.eye(4)
                 T[2, 3] = float(z) - 0.001
                 want["floor"] = (BoxShape(type="box", size=(2.0, 2.0, 0.002)), tuple(map(tuple, T)))
+        z = None if z is None else float(z)
+        if z != self._grid_z:
+            self._grid_z = z
+            if z is not None:
+                self._grid.position = (0.0, 0.0, z)
+            self._grid.visible = z is not None
         for ob in env.obstacles:
             want[f"obstacle/{ob.name}"] = (ob.shape, tuple(map(tuple, ob.matrix)))
         for key in list(self._env):

@@ -1043,9 +1043,11 @@ def improv_arm(pose=IMPROV_ARM_POSE):
 
 def improv_arm_document() -> dict:
     """examples/improv_arm.json: the arm with its module types embedded."""
+    from ..model import new_design_environment
     from ._design_file import design_document
 
-    return design_document(improv_arm(), title="IMPROV 6-axis arm (Timor module set)", notes=(
+    # Standing on the floor under its base, as every shipped example (issue 17).
+    return design_document(improv_arm().with_environment(new_design_environment()), title="IMPROV 6-axis arm (Timor module set)", notes=(
         "TUM's IMPROV modules imported from timor-python 1.1.1 (MIT licence; designer/catalogs/improv): base, "
         "PB21, L1, PB21, L2, PB23, L5 and the L3 tool, the chain of Timor's own tests, each attached by its "
         "proximal port 1 to the previous distal port 2 at twist 0. Pose: one Timor knows to be collision-free. "

@@ -432,6 +432,13 @@ class DesignerPage:
         """The obstacle's drawn pose (its shape's frame) in the world, as the page shows it."""
         return self.client.world_transform(f"/environment/obstacle/{name}")
 
+    def floor_grid_z(self) -> float | None:
+        """The height the page draws its grid (and shadows) at, or None when it draws none."""
+        name = "/grid"
+        if not self.client.has_scene_node(name) or not self.client.is_visible(name):
+            return None
+        return float(self.client.world_position(name)[2])
+
     def open_example(self, name: str, *, expect_refusal: bool = False) -> str | None:
         offered = self.client.gui_by_label("Example").props.get("options", ())
         if name not in offered:
@@ -623,7 +630,18 @@ class DesignerPage:
             out["cloud_colors"] = np.asarray(props["colors"], dtype=int).reshape(-1, 3)
         else:
             out["cloud_points"] = out["cloud_colors"] = None
+        # The colour bar under the summary: (low, high) end values, or None when not shown.
+        out["colorbar"] = None
+        for el in self.client.gui_elements():
+            if el.kind == "html" and "workspace-colorbar" in (el.content or "") and self.client.gui_is_shown(el.uuid):
+                ends = re.findall(r"<span>([^<]*)</span>", el.content)
+                out["colorbar"] = (float(ends[0]), float(ends[-1]))
+        out["hull"] = self.client.has_scene_node("/posing/workspace_hull")
         return out
+
+    def show_workspace_hull(self, shown: bool = True) -> None:
+        """Tick or untick 'Show the hull' (the workspace cloud's convex hull, drawn in this page)."""
+        self._set_checkbox("Show the hull", shown)
 
 
 def _marks_reached(page: "DesignerPage", mark: int, epoch: int):
