@@ -108,8 +108,8 @@ def test_two_browsers_share_the_design_but_not_the_selection(harness):
     a.open_example("fig4_two_chain")
     harness.settle()
     b.client.wait_for(lambda: b.aim().matrix.shape == (4, 3))
-    a.click_port("m2", 1)
-    assert "m2:1" in a.selection_text() and "m2:1" not in b.selection_text()
+    a.click_port("m2", 5)  # (the example stands on a floor: m2:1 points into it)
+    assert "m2:5" in a.selection_text() and "m2:5" not in b.selection_text()
     a.attach("robmat", 1)
     b.client.wait_for(lambda: b.aim().matrix.shape == (6, 5))
     assert len(b.link_nodes()) == 6
@@ -152,7 +152,7 @@ def test_concurrent_slider_moves_keep_the_session_consistent(harness):
 def test_undo_redo_every_edit(harness):
     page = harness.page()
     page.open_example("fig4_two_chain")
-    page.click_port("m2", 1)
+    page.click_port("m2", 5)  # (the example stands on a floor: m2:1 points into it)
     page.attach("tool", 1)
     assert page.metrics()["modules"] == 3
     page.press("Undo")

@@ -110,8 +110,12 @@ class DesignerApp:
         self._derived: tuple | None = None  # (design, (metrics, graph svg, canonical hash))
         self._example_hashes: dict[str, tuple[float, str | None]] = {}  # example -> (mtime, hash)
         self.events = EventWorker(self._handle_events)
-        self.targets_shown = True
+        # The task's targets are drawn once a page has chosen a task (or started
+        # a search): until then the scene shows only the design (issue 17).
+        self.targets_shown = False
         self._target_nodes: list = []
+        self._target_labels: list = []  # children of the target spheres
+        self._statics: tuple = (None, None)  # (design, statics summary) the Physics view last showed
         self.explorer = Explorer(lambda: self.session.catalog, self.examples_dir / "tasks" if self.examples_dir else None,
                                  workers=explore_workers, scheduler=explore_scheduler, on_change=self._explore_changed)
         self._explore_task_version = -1
@@ -123,6 +127,7 @@ class DesignerApp:
             self.scene.sync(self.session.design, self.session.poses())
             self._unsubscribe = self.session.subscribe(self._on_change)
             self._unwarn = self.session.on_warning(self._on_warning)
+        self.events.schedule_once(("physics",), PHYSICS_EVERY_S, self._refresh_physics)  # joint loads in 3-D
         self.server.on_client_connect(self._client_connected)
         self.server.on_client_disconnect(self._client_disconnected)
         self._show_explore()
@@ -474,7 +479,7 @@ class DesignerApp:
         """Show or hide the task's targets in the 3-D view (every page)."""
         self.targets_shown = bool(shown)
         with self.session.lock:
-            for h in self._target_nodes:
+            for h in self._target_nodes + self._target_labels:
                 h.visible = self.targets_shown
             for panel in list(self._panels.values()):
                 try:
@@ -487,17 +492,21 @@ class DesignerApp:
         import viser.transforms as vtf
 
         for h in self._target_nodes:
-            h.remove()
+            h.remove()  # its label goes with it
         self._target_nodes = []
+        self._target_labels = []
         if task is None:
             return
         scene = self.server.scene
         for name, t in zip(task.target_names(), task.targets):
             p = tuple(float(x) for x in t.point)
             base = f"/explore_targets/{name}"
-            self._target_nodes.append(scene.add_icosphere(base, radius=max(t.tolerance, 0.004), color=TARGET_COLOR,
+            r = max(t.tolerance, 0.004)
+            self._target_nodes.append(scene.add_icosphere(base, radius=r, color=TARGET_COLOR,
                                                           position=p, opacity=0.8, visible=self.targets_shown,
                                                           cast_shadow=False))
+            self._target_labels.append(scene.add_label(f"{base}/label", f"target {name}", position=(0.0, 0.0, r + 0.006),
+                                                      font_screen_scale=0.8, visible=self.targets_shown))
             if t.pose is not None:
                 R = np.asarray(t.pose, dtype=float)[:3, :3]
                 self._target_nodes.append(scene.add_frame(f"{base}_frame", axes_length=0.04, axes_radius=0.002,
@@ -507,6 +516,11 @@ class DesignerApp:
     def _refresh_physics(self) -> None:
         with self.session.lock:
             views = self.physics_views()
+            try:  # the joints over (or near) their torque limit, marked in the 3-D view
+                d, summary = self._statics
+                self.scene.show_loads(d, summary["load_ratio"] if summary else {})
+            except Exception as e:  # noqa: BLE001 - a view's failure is reported, not fatal
+                self.session._warn(f"the 3-D view failed to show the joint loads ({type(e).__name__}: {e})")
             for panel in list(self._panels.values()):
                 try:
                     panel.show_physics(*views)
@@ -538,7 +552,9 @@ class DesignerApp:
         try:
             summary = statics_summary(design) if design.modules else None
         except Exception as e:  # noqa: BLE001 - a failing view is reported, not fatal
+            self._statics = (design, None)
             return physics_markdown(design, None, len(contacts), f"{type(e).__name__}: {e}"), Html("")
+        self._statics = (design, summary)
         return physics_markdown(design, summary, len(contacts)), load_chart_svg(summary)
 
     def collisions_text(self) -> Md:

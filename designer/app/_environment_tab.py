@@ -25,6 +25,65 @@ DEFAULT_SIZE = {"box": {"size": (0.1, 0.1, 0.1)}, "cylinder": {"radius": 0.04, "
 HANDLE_PREFIX = "/environment_handles"
 
 
+GAP = 0.08
+"""A new obstacle's clearance from the robot's link origins (m), beyond its own horizontal radius (links have size)."""
+
+
+PANEL_SIDE = 0.62
+"""The part of the canvas (from the left, 0..1) the panel leaves free: viser's panel covers the right."""
+
+
+def _project(camera, pts: np.ndarray) -> np.ndarray:
+    """(n, 3): u, v (0..1 across the page's image, from the top left) and depth of world points."""
+    pos = np.asarray(camera.position, dtype=float)
+    look = np.asarray(camera.look_at, dtype=float)
+    up = np.asarray(getattr(camera, "up_direction", (0.0, 0.0, 1.0)), dtype=float)
+    f = look - pos
+    f /= np.linalg.norm(f)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = pts - pos
+    z = d @ f
+    t = np.tan(float(camera.fov) / 2)
+    aspect = float(getattr(camera, "aspect", 1.6) or 1.6)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.stack([0.5 + (d @ r) / z / (t * aspect) / 2, 0.5 - (d @ u) / z / t / 2, z], axis=1)
+
+
+def beside_in_view(d, camera, half: float, z: float = 0.0) -> np.ndarray:
+    """Where a new obstacle of horizontal radius ``half`` goes (x, y; the
+    caller stands it on the floor at ``z``): the point nearest the robot that keeps ``half + GAP`` from every
+    link origin and that the page's camera shows in the part of the canvas
+    the panel leaves free (so the obstacle and its handle are in view).
+    Without modules, the point the camera looks at; when no point around the
+    robot is in view, beside it on the screen's left."""
+    look = np.asarray(camera.look_at, dtype=float)
+    if not d.modules:
+        return look.copy()
+    from ..model import model_of
+
+    P = model_of(d).fk(d.q_vector())[:, :3, 3]
+    c = P.mean(axis=0)
+    span = float(np.linalg.norm(P[:, :2] - c[:2], axis=1).max()) + half + GAP
+    g = np.linspace(-1.0, 1.0, 41) * (span + 0.3)
+    X, Y = np.meshgrid(c[0] + g, c[1] + g)
+    cand = np.stack([X.ravel(), Y.ravel(), np.full(X.size, z)], axis=1)
+    clear = np.linalg.norm(cand[:, None, :2] - P[None, :, :2], axis=2).min(axis=1) >= half + GAP
+    uvz = _project(camera, cand)
+    seen = clear & (uvz[:, 2] > 0.05) & (uvz[:, 0] > 0.08) & (uvz[:, 0] < PANEL_SIDE - 0.08) & \
+        (uvz[:, 1] > 0.08) & (uvz[:, 1] < 0.92)
+    if seen.any():
+        k = np.flatnonzero(seen)
+        return cand[k[np.argmin(np.linalg.norm(cand[k, :2] - c[:2], axis=1))]]
+    forward = look - np.asarray(camera.position, dtype=float)
+    left = np.cross(np.array([0.0, 0.0, 1.0]), forward)
+    left[2] = 0.0
+    n = np.linalg.norm(left)
+    left = left / n if n > 1e-9 else np.array([0.0, 1.0, 0.0])
+    return c + left * (float(((P - c) @ left).max()) + half + GAP)
+
+
 class EnvironmentTab:
     def __init__(self, panel: Page, gui):
         self.panel = panel
@@ -182,14 +241,6 @@ class EnvironmentTab:
             shape = {"type": "mesh", "file": file}
         else:
             shape = {"type": kind, **DEFAULT_SIZE[kind]}
-        # Beside the robot: just past its farthest link origin along +x, standing on the floor.
-        if d.modules:
-            from ..model import model_of
-
-            P = model_of(d).fk(d.q_vector())[:, :3, 3]
-            x = float(P[:, 0].max()) + 0.15
-        else:
-            x = 0.3
         from ..physics import floor_height
 
         fl = d.env.floor
@@ -201,7 +252,14 @@ class EnvironmentTab:
                     shape.get("length", 2 * shape["radius"]) / 2 if kind == "cylinder" else shape["radius"])
         z = (z0 if z0 is not None else 0.0) + half
         T = np.eye(4)
-        T[:3, 3] = (x, 0.0, z)
+        if kind == "mesh":
+            radius = float(np.linalg.norm(data.vertices[:, :2], axis=1).max())
+        elif kind == "box":
+            radius = float(np.hypot(*shape["size"][:2])) / 2
+        else:
+            radius = float(shape["radius"])
+        T[:3, 3] = beside_in_view(d, self.panel.client.camera, radius, z)
+        T[2, 3] = z
         name = self._free_name(kind)
         try:
             ob = Obstacle.model_validate({"name": name, "shape": shape, "T_world": T.tolist()})

@@ -120,12 +120,16 @@ class ClientPanel:
             self.worst_btn = gui.add_button("Worst case over the workspace",
                                             hint=f"Sample {WORST_SAMPLES} collision-free poses for the largest load ratio")
             self.worst_md = add_markdown(gui)
+            self.worst_pose_btn = gui.add_button("Show this pose", visible=False,
+                                                 hint="Set the design to the worst pose found (one undo step)")
         with tabs.add_tab("Surroundings", icon=viser.Icon.BOX):
             self.env_tab = EnvironmentTab(self, gui)
         with tabs.add_tab("Pose", icon=viser.Icon.HAND_MOVE):
             from ._posing_tab import PosingTab
 
+            self._building_pose = True
             self.posing_tab = PosingTab(self, gui)
+            self._building_pose = False
         with tabs.add_tab("Explore", icon=viser.Icon.SEARCH):
             self.explore_tab = ExploreTab(self, gui)
         with tabs.add_tab("Files", icon=viser.Icon.FILES):
@@ -167,6 +171,7 @@ class ClientPanel:
         upload.on_upload(record_upload)
         on(self.example_btn, self._open_example)
         on(self.worst_btn, self._start_worst_case)
+        on(self.worst_pose_btn, self._show_worst_pose)
         self.refresh(structure=True)
         self.show_physics(*app.physics_views())
         self.acknowledge(0)  # the panel is complete (messages to a page arrive in order)
@@ -187,6 +192,12 @@ class ClientPanel:
         The callback is ``async`` so viser runs it on its event loop in the
         order messages arrive; it only records the event."""
         app, cid = self.app, self.client.client_id
+        if not getattr(self, "_building_pose", False) and handle not in (self.undo_btn, self.redo_btn):
+            inner = fn
+
+            def fn():  # a control of another tab than Pose: the tool handle hides (PosingTab.left_tab)
+                self.posing_tab.left_tab()
+                inner()
 
         async def record(event) -> None:
             if getattr(event, "client", None) is None:  # our own write from Python
@@ -575,7 +586,27 @@ class ClientPanel:
 
     def _show_worst_case(self, design, result, err) -> None:
         self._worst_running = False
-        show(self.worst_md, worst_case_markdown(design, result, err, self.app.session.design))
+        now = self.app.session.design
+        show(self.worst_md, worst_case_markdown(design, result, err, now))
+        ok = not err and result is not None and result.get("pose") is not None and \
+            (now.modules, now.connections) == (design.modules, design.connections)
+        self._worst = (design, result) if ok else None
+        self.worst_pose_btn.visible = ok
+
+    def _show_worst_pose(self) -> None:
+        """Set the design to the worst pose the sampling found (undoable)."""
+        worst = getattr(self, "_worst", None)
+        d = self.app.session.design
+        if worst is None or (d.modules, d.connections) != (worst[0].modules, worst[0].connections):
+            self.worst_pose_btn.visible = False
+            self.message("the design has changed since the worst case was sampled: sample it again", error=True)
+            return
+        pose = {a: float(v) for a, v in worst[1]["pose"].items()}
+        s = self.app.session
+        if self.run(lambda: s.apply(lambda dd: dd.set_joint_values(pose), "show the worst pose", kind="pose",
+                                    origin=self.client.client_id, axes=tuple(pose), coalesce=False)):
+            self.message(f"the design is at the worst pose found ({worst[1]['axis']} at "
+                         f"{worst[1]['max_load_ratio'] * 100:.0f} % of its limit); Undo goes back")
 
     def show_environment(self) -> None:
         with self._lock:
@@ -607,4 +638,5 @@ class ClientPanel:
     def show_slider_values(self, keys) -> None:
         """Bring the given sliders to the design's values (after a merged move)."""
         with self._lock, self.client.atomic():
+            self.posing_tab.left_tab()  # the Joints tab was used
             self._set_slider_values(self.app.session.design, keys=list(keys))

@@ -287,6 +287,18 @@ class PosingTab:
                               f"freedom from {n} ax{'es' if n != 1 else 'is'}" + ("; its position only" if po else "")
                               + ". Show its handle and drag it in the 3-D view."))
 
+    def left_tab(self) -> None:
+        """The page used a control of another tab: the handle goes (viser 1.1.1
+        keeps the open tab in the browser and never tells the server, so the
+        first use of another tab's control is the nearest sign that the Pose
+        tab was left)."""
+        if not self.handle_cb.value:
+            return
+        self.handle_cb.value = False
+        self._place_handle(self.app.session.design)
+        show(self.tool_md, Md("**Tool**: handle hidden (another tab was used); tick *Show the tool handle* to "
+                              "show it again."))
+
     def _choose(self) -> None:
         ref = self._options.get(self.tool_dd.value)
         if ref == self.ref:

@@ -42,6 +42,11 @@ COLLIDING_COLOR = (230, 30, 30)
 OBSTACLE_COLOR = (235, 140, 50)
 OBSTACLE_OPACITY = 0.4
 FLOOR_COLOR = (150, 150, 150)
+LOAD_BANDS = ((1.0, (214, 39, 40), "over"), (0.8, (255, 127, 14), "near"), (0.5, (230, 194, 41), "half"))
+"""Load ratio |tau| / tau_max from which a joint is marked in the view, its colour and band (as the load chart)."""
+LOAD_RADIUS = 0.013
+EE_ORIGIN_COLOR = (40, 110, 220)
+"""An end-effector's frame origin: blue, far from the red of a collision (issue 17)."""
 ROOT = "/design"
 MESHES = "/design_meshes"
 GRID = "/grid"
@@ -128,6 +133,7 @@ class SceneView:
         self._colliding: set = set()
         self._module_sig: dict[str, tuple] = {}  # module -> what its links' markers were made from
         self._env: dict[str, tuple[object, object, tuple]] = {}  # name -> (handle, shape, T_world)
+        self._loads: dict[LinkRef, tuple[str, object]] = {}  # joint's link -> (band, marker) drawn
         server.scene.add_frame(ROOT, show_axes=False)
         server.scene.add_frame(MESHES, show_axes=False)
         # The grid (and the shadows it receives) is drawn at the floor the checks
@@ -140,6 +146,7 @@ class SceneView:
         """Bring the scene to ``design`` at ``poses`` (T_world_link per model link)."""
         model = model_of(design)
         scene = self.server.scene
+        self.clear_loads()  # redrawn by the Physics view that follows every change
         names: dict[LinkRef, str] = {}
         for i, l in enumerate(model.links):  # topological order: a parent is named before its children
             spec = design.type_of(l.module).links[l.index]
@@ -268,7 +275,7 @@ class SceneView:
             want["root_axes"] = lambda: scene.add_frame(f"{base}/root_axes", axes_length=0.05, axes_radius=0.002)
         if is_end:
             want["ee_axes"] = lambda: scene.add_frame(f"{base}/ee_axes", axes_length=0.035, axes_radius=0.0015,
-                                                      origin_color=(220, 40, 40))
+                                                      origin_color=EE_ORIGIN_COLOR)
         for nm in list(nodes.extras):
             if nm == "name":
                 continue
@@ -355,6 +362,51 @@ class SceneView:
                 h.wxyz = vtf.SO3.from_matrix(M[:3, :3]).wxyz
                 h.position = M[:3, 3]
                 self._env[key] = (h, shape, T)
+
+    # ----------------------------------------------------------- loads
+    def clear_loads(self) -> None:
+        for _band, h in self._loads.values():
+            h.remove()
+        self._loads.clear()
+
+    def show_loads(self, design: Design, ratios: dict) -> None:
+        """Mark each joint whose axes use at least half their torque limit
+        (``ratios``: axis name -> |tau| / tau_max) with a sphere at the joint,
+        coloured by band (LOAD_BANDS), labelled when over the limit. A marker
+        is a child of the joint's parent link frame (it moves with the design
+        for free) and is sent only when its joint's band changes."""
+        model = model_of(design)
+        want: dict[LinkRef, tuple[str, tuple, str, np.ndarray]] = {}
+        for i, l in enumerate(model.links):
+            axes = [int(a) for a in model.qidx[i] if a >= 0]
+            p = int(model.parent[i])
+            if not axes or p < 0 or model.links[p] not in self._links:
+                continue
+            rs = [ratios.get(model.axis_names[a]) for a in axes]
+            r = max((x for x in rs if x is not None), default=None)
+            band = next(((b, c) for t, c, b in LOAD_BANDS if r is not None and r >= t), None)
+            if band is None:
+                continue
+            S = model.screws[i, :len(axes)]
+            w, v = S[:, :3], S[:, 3:]
+            pts = np.cross(w, v) / np.maximum((w * w).sum(axis=1), 1e-12)[:, None]  # a point on each axis
+            at = model.pre[i][:3, :3] @ pts.mean(axis=0) + model.pre[i][:3, 3]
+            joint = design.layout.axis_names[axes[0]].rsplit("_q", 1)[0]
+            want[l] = (band[0], band[1], joint, at)
+        for l in list(self._loads):
+            if l not in want or self._loads[l][0] != want[l][0]:
+                self._loads.pop(l)[1].remove()
+        scene = self.server.scene
+        for l, (band, color, joint, at) in want.items():
+            if l in self._loads:
+                continue
+            parent = self._links[model.links[int(model.parent[model.index[l]])]].name
+            h = scene.add_icosphere(f"{parent}/load_{joint}", radius=LOAD_RADIUS, color=color, opacity=0.75,
+                                    position=at, subdivisions=2, cast_shadow=False)
+            if band == "over":
+                scene.add_label(f"{parent}/load_{joint}/label", f"{joint}: over its torque limit",
+                                position=(0.0, 0.0, LOAD_RADIUS + 0.006), font_screen_scale=0.8)
+            self._loads[l] = (band, h)
 
     def mesh_instances(self) -> dict[LinkRef, tuple[str, int]]:
         """Where each link's mesh is drawn: (batched mesh node, instance index)."""
