@@ -162,7 +162,7 @@ def test_a_search_ranks_results_and_one_opens_as_the_design_undoably():
         rows = page.search_results()
         assert [r["rank"] for r in rows] == [str(k) for k in range(1, len(rows) + 1)] and len(rows) == 10
         st = h.app.explorer.state()
-        assert [r["hash"] for r in rows] == [r["hash"] for r in st.results[:10]]
+        assert [r["hash"] for r in rows] == [r["hash"][:8] for r in st.results[:10]]  # the hash's start (issue 17)
         assert list(st.results) == sorted(st.results, key=lambda r: rank_key(r, st.task.objective))
         reach_all = [r for r in rows if r["reached"] == "2/2"]
         assert reach_all and rows[:len(reach_all)] == reach_all  # those reaching every target come first
@@ -171,12 +171,12 @@ def test_a_search_ranks_results_and_one_opens_as_the_design_undoably():
         assert all(r["modules"] == "2" and r["types"] == "2 robmat" and r["dof"] == "6" for r in rows)
 
         records = page.download_results()  # every record of the search, as the file on the server
-        assert len(records) == 37 and {r["hash"] for r in records} >= {r["hash"] for r in rows}
+        assert len(records) == 37 and {r["hash"][:8] for r in records} >= {r["hash"] for r in rows}
         assert any(f"`{st.output}`" in md for md in page.client.markdown_contents())  # named on the page
         page.open_result(1, "b")
         assert f"opened search result {rows[0]['hash'][:8]} (rank 1) at target b" in page.status()
         d = h.app.session.design
-        assert canonical_hash(d) == rows[0]["hash"]
+        assert canonical_hash(d)[:8] == rows[0]["hash"]
         rec = st.results[0]
         tb = next(t for t in rec["targets"] if t["target"] == "b")
         model = model_of(d)
@@ -185,7 +185,7 @@ def test_a_search_ranks_results_and_one_opens_as_the_design_undoably():
         T = page.link_pose(ref.module, d.type_of(ref.module).links[ref.index].name)  # as the page draws it
         assert np.linalg.norm(T[:3, 3] - [0.0, 0.12, 0.2]) <= 0.005
         m = page.metrics()
-        assert "search result rank 1" in m["same_robot_as"] and m["robot_hash"] == rows[0]["hash"]
+        assert "search result rank 1" in m["same_robot_as"] and m["robot_hash"][:8] == rows[0]["hash"]
         assert d.environment is not None and d.environment.floor is not None  # the task's floor came with it
         page.press("Undo")
         assert h.app.session.design == old
@@ -260,7 +260,7 @@ def test_metrics_name_the_example_a_design_is_the_same_robot_as():
         assert page.metrics()["same_robot_as"] == "example fig3b_bare_aim, example fig3b_ring"  # the default
         page.upload("renamed.json", json.dumps(renamed).encode())
         assert "example fig4_two_chain" in page.metrics()["same_robot_as"]
-        page.click_port(*page.free_port_markers()[0])
+        page.click_port("x0", 5)  # (m2:5: the example stands on a floor, m2:1 points into it)
         page.attach("robmat", 1)  # one more module: another robot
         assert page.metrics()["same_robot_as"] == "none of the examples or search results"
 

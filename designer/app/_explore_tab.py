@@ -51,7 +51,7 @@ def progress_markdown(st) -> Md:
             lines.append(f"Starting the search's workers; {st.candidates:,} candidates to evaluate...")
         else:
             lines.append(f"Evaluating {st.size or '?'}-module candidates: {st.evaluated:,} of {st.todo:,} "
-                         f"({st.rate:.1f} per s); {st.reaching:,} reach every target so far.")
+                         f"({st.rate:.1f} per s{eta_text(st)}); {st.reaching:,} reach every target so far.")
     if st.message:
         lines.append(Md("⚠ " if st.error else "") + esc(st.message))
     elif not st.running and not st.results:
@@ -59,25 +59,45 @@ def progress_markdown(st) -> Md:
     return Md("\n\n".join(lines))
 
 
+def eta_text(st) -> str:
+    """', about 2 min left' for the candidates being evaluated, from the rate so far ('' before there is one)."""
+    left = max(0, st.todo - st.evaluated)
+    if not st.rate or st.rate <= 0 or not st.todo:
+        return ""
+    s = left / st.rate
+    if s < 1:
+        return ", under a second left"
+    if s < 90:
+        return f", about {s:.0f} s left"
+    if s < 5400:
+        return f", about {s / 60:.0f} min left"
+    return f", about {s / 3600:.1f} h left"
+
+
+HASH_SHOWN = 8
+"""Characters of a result's canonical hash the table shows (its label and Open use the same)."""
+
+
 def results_markdown(explorer, st) -> Md:
     """The ranked results as a table (the best RESULTS_SHOWN)."""
     if not st.results:
         return Md("*No results yet.*")
     n_targets = len(st.task.targets) if st.task is not None else 0
-    rows = ["| rank | modules | types | reached | min manipulability | torque margin | dof | hash |",
-            "|---|---|---|---|---|---|---|---|"]
+    # Narrow enough for the panel: short headers and the hash's first characters.
+    rows = ["| # | robot | reaches | manip. | margin | dof | hash |",
+            "|---|---|---|---|---|---|---|"]
     for k, rec in enumerate(st.results[:RESULTS_SHOWN], 1):
         s = rec["score"]
         try:
             dof = explorer.result_metrics(rec)["dof"]
         except Exception:  # noqa: BLE001 - a row without metrics is still a row
             dof = "?"
-        rows.append(f"| {k} | {cell(rec['modules'])} | {cell(describe_types(rec))} | {cell(s['reached'])}/{n_targets} | "
-                    f"{cell(score_text(s['min_manipulability']))} | {cell(score_text(s['torque_margin'], 3))} | "
-                    f"{cell(dof)} | {cell(rec['hash'])} |")
+        rows.append(f"| {k} | {cell(describe_types(rec))} | {cell(s['reached'])}/{n_targets} | "
+                    f"{cell(score_text(s['min_manipulability'], 3))} | {cell(score_text(s['torque_margin'], 2))} | "
+                    f"{cell(dof)} | {cell(rec['hash'][:HASH_SHOWN])} |")
     more = len(st.results) - RESULTS_SHOWN
     if more > 0:
-        rows.append(f"\n... and {more} more in the list below.")
+        rows.append(f"\n... and {more} more in the Result list below.")
     if st.output:
         rows.append(f"\nEvery record of this search is in {code(st.output)} on the server (Download results "
                     f"below{' once it ends' if st.running else ''}); the next search replaces this list.")
@@ -109,6 +129,7 @@ class ExploreTab:
         self._acting = False  # this page changed the task (its fields are not someone else's to warn about)
         self._shown_task = None  # the task the fields were last written from
         self._results: tuple = ()
+        self._chosen: str | None = None  # the short hash of the result this page's user chose (None: rank 1)
         self.status_md = add_markdown(gui, Md(HEAD))
         names = ex.task_names()
         self.task_dd = gui.add_dropdown("Task", tuple(names) or ("(none)",), initial_value=(names or ["(none)"])[0])
@@ -126,6 +147,7 @@ class ExploreTab:
         self.progress = gui.add_progress_bar(0.0, visible=False, animated=True)
         self.results_md = add_markdown(gui)
         self.result_dd = gui.add_dropdown("Result", (NO_RESULT,), initial_value=NO_RESULT)
+        self.preview_md = add_markdown(gui, Md(""), visible=False)
         self.pose_dd = gui.add_dropdown("Pose at target", (FIRST_REACHED,), initial_value=FIRST_REACHED)
         self.open_btn = gui.add_button("Open result", hint="Make it the current design (Undo brings yours back)")
         self.download_btn = gui.add_button("Download results (JSON lines)", visible=False,
@@ -133,8 +155,8 @@ class ExploreTab:
         self.targets_cb = gui.add_checkbox("Show targets in the 3-D view", self.app.targets_shown)
         on = panel.on
         on(self.task_dd, self._choose_task, "on_update")
-        for h in (self.modules_txt, self.max_n, self.twists_dd, self.floor_cb, self.targets_txt, self.result_dd,
-                  self.pose_dd):
+        on(self.result_dd, self._choose_result, "on_update")
+        for h in (self.modules_txt, self.max_n, self.twists_dd, self.floor_cb, self.targets_txt, self.pose_dd):
             on(h, lambda: None, "on_update")  # read at Start / Open; acknowledged for harnesses
         on(self.start_btn, self._start)
         on(self.stop_btn, self._stop)
@@ -178,7 +200,8 @@ class ExploreTab:
             self._results = st.results
             opts = tuple(result_label(k, r) for k, r in enumerate(st.results, 1)) or (NO_RESULT,)
             cur = self.result_dd.value
-            chosen = label_hash(cur)  # keep the user's robot chosen as its rank moves
+            # Keep the robot the user chose as its rank moves; without a choice, rank 1.
+            chosen = self._chosen if cur != NO_CHOICE else None
             keep = next((o for o in opts if chosen is not None and label_hash(o) == chosen), None)
             if st.results and keep is None and (chosen is not None or cur == NO_CHOICE):
                 # It fell out of the list: never put another robot in its place without a word.
@@ -187,11 +210,46 @@ class ExploreTab:
             self.result_dd.options = opts
             if self.result_dd.value != keep:
                 self.result_dd.value = keep
+            if not st.results:
+                self._chosen = None
+            self._show_preview(st)
         has_file = bool(st.output) and not st.running and bool(st.results)
         if self.download_btn.visible != has_file:
             self.download_btn.visible = has_file
         if self.targets_cb.value != self.app.targets_shown:
             self.targets_cb.value = self.app.targets_shown
+
+    def _choose_result(self) -> None:
+        """The user chose a result: it stays chosen as ranks move, and is previewed."""
+        value = self.result_dd.value
+        self._chosen = label_hash(value)
+        self._show_preview(self.app.explorer.state())
+
+    def _show_preview(self, st) -> None:
+        """What the chosen result is, before Open: its robot, scores and metrics."""
+        h = label_hash(self.result_dd.value)
+        found = [(k, r) for k, r in enumerate(st.results, 1) if h is not None and r["hash"].startswith(h)]
+        if not found:
+            if self.preview_md.visible:
+                self.preview_md.visible = False
+            return
+        k, rec = found[0]
+        s = rec["score"]
+        n = len(st.task.targets) if st.task is not None else 0
+        try:
+            m = self.app.explorer.result_metrics(rec)
+            extra = f", {m['dof']} degrees of freedom, {m.get('joints', '?')} joints"
+        except Exception:  # noqa: BLE001 - a preview without metrics is still a preview
+            extra = ""
+        reached = [t["target"] for t in rec.get("targets", ()) if t.get("reached")]
+        show(self.preview_md, Md(f"**Preview** of rank {k} ({cell(rec['hash'][:HASH_SHOWN])}): "
+                                 f"{esc(describe_types(rec))}{esc(extra)}; reaches {s['reached']} of {n} targets"
+                                 + (f" ({esc(', '.join(reached))})" if reached else "")
+                                 + f", least manipulability {esc(score_text(s['min_manipulability'], 3))}, "
+                                 f"torque margin {esc(score_text(s['torque_margin'], 2))}. *Open result* makes it "
+                                 "your design."))
+        if not self.preview_md.visible:
+            self.preview_md.visible = True
 
     def _show_task(self, st) -> None:
         task = st.task
@@ -236,6 +294,7 @@ class ExploreTab:
             return
         self._acting = True
         if self.panel.run(lambda: self.app.explorer.load_example_task(name), f"task {name} loaded"):
+            self.app.show_targets(True)  # a task chosen: its targets in the 3-D view
             return
         self._acting = False
         self._task_version = -1  # refused: show the current task again
@@ -248,6 +307,8 @@ class ExploreTab:
         self._acting = True
         if not self.panel.run(lambda: self.app.explorer.load_task_bytes(f.content, f.name), f"task {f.name} loaded"):
             self._acting = False  # refused: nothing changed, and a later change by another page is news
+        else:
+            self.app.show_targets(True)
 
     def _start(self) -> None:
         ex = self.app.explorer
@@ -265,6 +326,7 @@ class ExploreTab:
         if not self.panel.run(start):
             self._acting = False
         else:
+            self.app.show_targets(True)
             self.panel.message("search started; it runs in the background (the page stays usable)"
                                + ("; the previous results were replaced" if replaced and replaced[0] else ""))
 

@@ -7,7 +7,6 @@ every page shows the same text.
 
 from __future__ import annotations
 
-import numpy as np
 
 from ..model import Design
 from ._markup import Html, Md, cell, esc, html_esc
@@ -73,9 +72,14 @@ def load_chart_svg(summary: dict | None) -> Html:
         note = f"the {CHART_AXES} most loaded of {len(items)} axes"
         items = sorted(items, key=lambda x: -x[1])[:CHART_AXES]
     top = max(1.2, max(r for _, r in items) * 1.05)
-    bar, gap, left, h = 14, 4, 70, 18 * len(items) + 30
-    width = 320
-    scale = (width - left - 10) / top
+    # Room for the longest axis name on the left and the longest percentage on
+    # the right (11 px and 10 px type, about 0.62 em a character), so no label
+    # is clipped; the picture is as wide as the panel (width 100 %, scaled).
+    bar, gap, h = 14, 4, 18 * len(items) + 30
+    width = 360
+    left = 8 + int(max(len(a) for a, _ in items) * 11 * 0.62)
+    right = 8 + int(max(len(f"{r * 100:.0f}%") for _, r in items) * 10 * 0.62)
+    scale = (width - left - right) / top
     rows = []
     for k, (a, r) in enumerate(items):
         y = 10 + k * (bar + gap)
@@ -87,8 +91,8 @@ def load_chart_svg(summary: dict | None) -> Html:
     rows.append(f'<line x1="{x1:.1f}" y1="4" x2="{x1:.1f}" y2="{h - 14}" stroke="#444" stroke-dasharray="3,2"/>'
                 f'<text x="{x1:.1f}" y="{h - 2}" text-anchor="middle" font-size="10">100% of the limit</text>')
     head = f'<div style="font-size:11px">Load ratio |tau| / tau_max{" (" + note + ")" if note else ""}</div>'
-    return Html(f'{head}<svg class="load-chart" xmlns="http://www.w3.org/2000/svg" width="{width}" height="{h}" '
-            f'viewBox="0 0 {width} {h}">{"".join(rows)}</svg>')
+    return Html(f'{head}<svg class="load-chart" xmlns="http://www.w3.org/2000/svg" width="100%" '
+                f'viewBox="0 0 {width} {h}" preserveAspectRatio="xMinYMin meet">{"".join(rows)}</svg>')
 
 
 def worst_case_markdown(design: Design, result: dict | None, error: str | None, now: Design) -> Md:
@@ -99,11 +103,11 @@ def worst_case_markdown(design: Design, result: dict | None, error: str | None, 
     stale = "" if (now.modules, now.connections) == (design.modules, design.connections) else \
         " (for the design as it was when you pressed the button)"
     skipped = result.get("n_colliding")
-    pose = ", ".join(f"{esc(a)} {np.degrees(v):.0f} deg" for a, v in list(result["pose"].items())[:12])
+    how = ("*Show this pose* sets the design to it (Undo goes back)." if not stale else
+           "The design has changed since: sample again to see its worst pose.")
     return Md(f"**Worst case{stale}**: {esc(result['axis'])} at {result['max_load_ratio'] * 100:.0f} % of its limit "
-            f"({result['torque_nm']:+.3f} N m) over {result['n_evaluated']} poses"
-            + (f" ({skipped} colliding ones skipped)" if skipped else "") + f".\n\nPose: {pose}"
-            + (" ..." if len(result["pose"]) > 12 else ""))
+              f"({result['torque_nm']:+.3f} N m) over {result['n_evaluated']} poses"
+              + (f" ({skipped} colliding ones skipped)" if skipped else "") + f". {how}")
 
 
 def collisions_markdown(design: Design, contacts, unchecked: tuple[str, ...] = ()) -> Md:

@@ -432,6 +432,24 @@ class DesignerPage:
         """The obstacle's drawn pose (its shape's frame) in the world, as the page shows it."""
         return self.client.world_transform(f"/environment/obstacle/{name}")
 
+    def load_marks(self) -> dict[str, tuple[int, int, int]]:
+        """The joints the 3-D view marks as using much of their torque limit: joint ("J1") -> colour."""
+        self.harness.settle(self)  # the Physics view follows a change a moment later
+        out = {}
+        for n in self.client.scene_names("/design"):
+            last = n.rsplit("/", 1)[1]
+            if last.startswith("load_") and self.client.is_visible(n):
+                out[last[5:]] = tuple(int(c) for c in self.client.scene_node(n).props["color"])
+        return out
+
+    def worst_case(self, *, timeout: float = 120.0) -> str:
+        """Press 'Worst case over the workspace' and wait for its result; returns its text."""
+        self.press("Worst case over the workspace")
+        self.client.wait_for(lambda: (self._text_starting("**Worst case") or self._text_starting("Worst case:")),
+                             timeout=timeout, message="the worst case to be sampled")
+        self.harness.settle(self)
+        return self._text_starting("**Worst case") or self._text_starting("Worst case:") or ""
+
     def floor_grid_z(self) -> float | None:
         """The height the page draws its grid (and shadows) at, or None when it draws none."""
         name = "/grid"
@@ -512,13 +530,20 @@ class DesignerPage:
 
     def search_results(self) -> list[dict[str, str]]:
         """The ranked results table as rows (rank, modules, types, reached, ...)."""
-        md = self._md_starting("| rank |")
+        md = self._md_starting("| # |") or self._md_starting("| rank |")
         if md is None:
             return []
         lines = [ln for ln in md.splitlines() if ln.startswith("|")]
         head = [shown_text(h.strip()) for h in _CELL_SPLIT.split(lines[0].strip()[1:-1])]
-        return [dict(zip(head, (shown_text(c.strip()) for c in _CELL_SPLIT.split(ln.strip()[1:-1]))))
+        # The page's short headers (issue 17), read under the names this method has always given.
+        head = [{"#": "rank", "robot": "types", "reaches": "reached", "manip.": "min manipulability",
+                 "margin": "torque margin"}.get(x, x) for x in head]
+        rows = [dict(zip(head, (shown_text(c.strip()) for c in _CELL_SPLIT.split(ln.strip()[1:-1]))))
                 for ln in lines[2:]]
+        for r in rows:  # the robot column ("2 robmat, 1 tool") gives the number of modules
+            if "modules" not in r and "types" in r:
+                r["modules"] = str(sum(int(n) for n in re.findall(r"(?:^|, )(\d+) ", r["types"])))
+        return rows
 
     def open_result(self, rank: int, target: str | None = None, *, expect_refusal: bool = False) -> str | None:
         """Open search result ``rank`` as the design (posed at ``target``, default the first it reaches)."""
