@@ -39,5 +39,5 @@ def test_the_worst_case_is_sampled_in_the_background():
         page.press("Worst case over the workspace")
         md = page.client.wait_for(lambda: next((m for m in page.client.markdown_contents()
                                                 if m.startswith("**Worst case")), None), timeout=30)
-        assert "% of its limit" in md and "over" in md and "Pose:" in md
+        assert "% of its limit" in md and "over" in md and "Show this pose" in md  # a button, not a cut-off dump (issue 17)
         page.move_slider("J1_q1", 10.0)  # the page stayed usable
