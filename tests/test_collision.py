@@ -71,7 +71,7 @@ def test_an_attach_that_interpenetrates_is_refused_naming_the_pair_and_the_twist
     with pytest.raises(CollisionError) as e:
         s.attach("robmat", 2, ("m1", 2), twist=0)  # its end prism would lie inside the platform
     msg = str(e.value)
-    assert msg.startswith("attach robmat port 2 to m1:2 (twist 0) would make p1.plate (L1) and m10.base (L16) "
+    assert msg.startswith("attach robmat port 2 to m1:2 (twist 0) would make p1.plate (L1) and the new module's base "
                           "interpenetrate by 42.5 mm")
     assert msg.endswith("; twists 1, 2, 3 would not collide") and e.value.free_twists == [1, 2, 3]
     assert s.design == before and not s.can_undo()
@@ -81,7 +81,7 @@ def test_an_attach_that_interpenetrates_is_refused_naming_the_pair_and_the_twist
 
 def test_an_attach_that_no_twist_can_fix_says_so():
     s = Session(folded_chain(4))
-    with pytest.raises(CollisionError, match=r"m1\.base \(L1\) and m5\.base \(L9\) interpenetrate by 50\.0 mm .*"
+    with pytest.raises(CollisionError, match=r"m1\.base \(L1\) and the new module's base interpenetrate by 50\.0 mm .*"
                                              r"no other twist of this connector avoids it"):
         s.attach("robmat", 1, ("m4", 1), twist=0)  # the folded chain's third pair would sit inside the first
 

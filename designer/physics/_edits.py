@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Callable
 
 from ..model import Design, EditError, PortRef
-from ._collision import Contact, collisions, new_contacts, new_module_contacts
+from ._collision import Contact, collisions, link_name, new_contacts, new_module_contacts
 
 if TYPE_CHECKING:
     from ..model import MeshLibrary
@@ -66,8 +66,17 @@ def _refuse_new_collisions(before: Design, after: Design, what: str, retry: Call
         hint = "no other twist of this connector avoids it"
     else:
         hint = ""
-    raise CollisionError(f"{what} would make {worst.pair(after)} interpenetrate by {worst.depth_m * 1000:.1f} mm{more}"
+    pair = worst.pair(after) if new_module is None else " and ".join(_name(after, r, new_module) for r in (worst.a, worst.b))
+    raise CollisionError(f"{what} would make {pair} interpenetrate by {worst.depth_m * 1000:.1f} mm{more}"
                          + (f"; {hint}" if hint else ""), new, free)
+
+
+def _name(design: Design, ref, new_module: str) -> str:
+    """A link as the user can find it: the module being attached is not in
+    the design yet, so its link is 'the new module's <link>', not its future id and label."""
+    if getattr(ref, "module", None) == new_module:
+        return f"the new module's {design.type_of(new_module).links[ref.index].name}"
+    return link_name(design, ref)
 
 
 def attach_checked(design: Design, type_name: str, port: int, to: PortRef | tuple[str, int], *, twist: int = 0,
