@@ -394,6 +394,11 @@ class Session:
 
         return export_urdf(self._design).xml
 
+    def mjcf(self) -> str:
+        from .formats import export_mjcf
+
+        return export_mjcf(self._design).xml
+
     # --------------------------------------------------------- autosave
     def _schedule_save(self, immediate: bool) -> None:
         """Hand the design to the saver thread: at once after a structural edit,

@@ -27,6 +27,9 @@ from pathlib import Path
 from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
 
 
+ANALYSIS_TABS = ("AIM", "Graph", "Metrics", "Physics")
+
+
 def _vec(text: str) -> tuple[float, float, float]:
     v = tuple(float(x) for x in text.split(","))
     if len(v) != 3:
@@ -37,7 +40,8 @@ def _vec(text: str) -> tuple[float, float, float]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="docs/screenshot.png", help="PNG to write (default: %(default)s)")
-    ap.add_argument("--tab", default=None, help="panel tab to open first: Build, Joints, AIM, Graph, Metrics, Files")
+    ap.add_argument("--tab", default=None, help="panel tab to open first: Build, Joints, Pose, Analysis (or its AIM, Graph, Metrics, "
+                                                   "Physics), Surroundings, Explore, Files")
     ap.add_argument("--width", type=int, default=1400)
     ap.add_argument("--height", type=int, default=900)
     ap.add_argument("--settle", type=float, default=4.0, help="seconds to let the scene render after it appears")
@@ -84,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
                     page.get_by_role("tab", name="Joints").click()
                     page.get_by_role("button", name="Random pose").click()
                 if args.tab:
+                    if args.tab in ANALYSIS_TABS:  # inside the Analysis tab
+                        page.get_by_role("tab", name="Analysis").click()
                     page.get_by_role("tab", name=args.tab).click()
                 # viser warns that WebGL is software-rendered (SwiftShader); close it.
                 note = page.locator(".mantine-Notification-root").filter(has_text="Software WebGL")

@@ -120,6 +120,7 @@ def test_page_shows_design_and_drives_an_edit(harness, browser_page):
     browser_ids = set(harness.app.server.get_clients())
 
     # The panel shows the AIM table: the AIM tab holds it, J1..J8 for Fig. 3(b).
+    page.get_by_role("tab", name="Analysis").click()  # the AIM, graph, metrics and physics share a tab
     page.get_by_role("tab", name="AIM").click()
     aim = page.get_by_text("AIM (8 links x 8 joints)")
     aim.wait_for(state="visible", timeout=SLOW)

@@ -27,7 +27,7 @@ from ._events import EventWorker, PageEvent, merge_slider_runs
 from ._explorer import Explorer
 from ._graph_svg import graph_svg
 from ._guard import AccessPolicy, guarded_server
-from ._markup import Html, Md, add_markdown, code, show
+from ._markup import Html, Md, add_markdown, code, esc, show
 from ._panel import ClientPanel
 from ._scene import SceneView
 from ._views import (
@@ -76,6 +76,8 @@ PHYSICS_EVERY_S = 0.1
 EXPLORE_EVERY_S = 0.2
 """A running search's progress reaches the pages at most this often."""
 TARGET_COLOR = (240, 140, 20)
+EXAMPLE_LABEL_CHARS = 56
+"""An example's title longer than this is cut at a word in the Files tab's list (the text below says it whole)."""
 
 
 class DesignerApp:
@@ -109,6 +111,7 @@ class DesignerApp:
         self._panels: dict[int, ClientPanel] = {}
         self._derived: tuple | None = None  # (design, (metrics, graph svg, canonical hash))
         self._example_hashes: dict[str, tuple[float, str | None]] = {}  # example -> (mtime, hash)
+        self._example_titles: dict[str, tuple] = {}  # example -> (mtime, (label, title, notes))
         self.events = EventWorker(self._handle_events)
         self.targets_shown = True
         self._target_nodes: list = []
@@ -143,6 +146,52 @@ class DesignerApp:
         if not self.examples_dir or not self.examples_dir.is_dir():
             return []
         return [p.stem for p in sorted(self.examples_dir.glob("*.json"))]
+
+    def example_labels(self) -> dict[str, str]:
+        """Example file name (stem) -> the label the Files tab lists it by: its
+        title (shortened), else its name in words; read once per file version."""
+        out: dict[str, str] = {}
+        for name in self.example_names():
+            label = self._example_info(name)[0]
+            if label in out.values():
+                label = f"{label} ({name})"
+            out[name] = label
+        return out
+
+    def example_description(self, name: str | None) -> Md:
+        """The chosen example's title and notes, as text."""
+        if name is None:
+            return Md("")
+        _label, title, notes = self._example_info(name)
+        return Md(f"*{esc(title)}*" + (f" {esc(notes)}" if notes else "") + f" (file {code(name + '.json')})")
+
+    def _example_info(self, name: str) -> tuple[str, str, str]:
+        """(label, title, notes) of example ``name``, cached by file time."""
+        import json
+
+        path = self.examples_dir / f"{name}.json"
+        try:
+            mtime = path.stat().st_mtime
+        except OSError:
+            mtime = None
+        hit = self._example_titles.get(name)
+        if hit is not None and hit[0] == mtime:
+            return hit[1]
+        title = notes = ""
+        try:
+            doc = json.loads(path.read_text())
+            if isinstance(doc, dict):
+                title = " ".join(str(doc.get("title") or doc.get("description") or "").split())
+                notes = " ".join(str(doc.get("notes") or "").split())
+        except Exception:  # noqa: BLE001 - a file that does not read is listed by its name
+            pass
+        words = name.replace("_", " ")
+        title = title or words
+        label = title if len(title) <= EXAMPLE_LABEL_CHARS else \
+            title[:EXAMPLE_LABEL_CHARS].rsplit(" ", 1)[0].rstrip(" ,;:.") + "..."
+        info = (label, title, notes if len(notes) <= 400 else notes[:400].rsplit(" ", 1)[0] + " ...")
+        self._example_titles[name] = (mtime, info)
+        return info
 
     def open_example(self, name: str) -> Design:
         if name not in self.example_names():

@@ -25,10 +25,22 @@ from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._explore_tab import ExploreTab
 from ._markup import Html, Md, add_html, add_markdown, cell, esc, show
-from ._views import WORST_SAMPLES, worst_case_markdown
+from ._views import WORST_SAMPLES, aim_markdown, slider_range, worst_case_markdown
 
 AIM_TABLE_MAX_LINKS = 64
 TWIST_OPTIONS = ("0", "1", "2", "3")
+NO_MODULE = "(choose a module)"
+SLIDER_STEP = 0.5  # degrees
+TOAST_SECONDS = {"Done": 4.0, "Refused": 10.0, "Warning": 12.0}
+"""How long a notification stays (the status line keeps the message until the design changes)."""
+GETTING_STARTED = Md(
+    "1. **Look around**: drag in the 3-D view to turn it, scroll to zoom. Green dots are free ports.\n"
+    "2. **Add a module**: click a green port; in *Build* choose *Module type*, *Its port* and *Twist*, "
+    "press **Attach**. (An empty design starts with **Place as new molecule**.)\n"
+    "3. **Move it**: drag the sliders in *Joints*, or the tool's handle in *Pose*.\n"
+    "4. **Understand it**: *Analysis* shows the AIM, the kinematic graph, the metrics and the torques.\n"
+    "5. **Keep it**: *Files* downloads it (design, URDF, MJCF) and opens examples. Every edit can be "
+    "undone (**Undo**, Ctrl+Z; Ctrl+K lists the commands).")
 
 
 @dataclass
@@ -75,7 +87,10 @@ class ClientPanel:
         self._mark = 0
         self._worst_running = False
         self._epoch = app._epoch
-        self._build()
+        self._status: tuple | None = None  # (text, is a problem, design, environment) while it is true
+        self._toasts: dict[str, Any] = {}  # "done" / "problem" -> the notification shown
+        with client.atomic():  # the page gets the panel whole, its callbacks in place
+            self._build()
 
     # ------------------------------------------------------------ layout
     def _build(self) -> None:
@@ -86,10 +101,17 @@ class ClientPanel:
         # that the server has finished with what they sent (designer.testing).
         # It reads "building" until the whole panel has been sent.
         self.ack = add_markdown(gui, Md("building"), visible=False)
-        self.status = add_markdown(gui, self._status_text(None))
-        with gui.add_folder("Edit", expand_by_default=True):
-            self.undo_btn = gui.add_button("Undo", icon=viser.Icon.ARROW_BACK_UP)
-            self.redo_btn = gui.add_button("Redo", icon=viser.Icon.ARROW_FORWARD_UP)
+        # The status line: a box of fixed height, so a message appearing moves
+        # nothing below it (the title is viser's own, above the panel).
+        self.status = add_html(gui, self._status_html(None))
+        self.undo_btn = gui.add_button("Undo", icon=viser.Icon.ARROW_BACK_UP, color="gray",
+                                       hint="Undo the last edit (Ctrl+Z)")
+        self.redo_btn = gui.add_button("Redo", icon=viser.Icon.ARROW_FORWARD_UP, color="gray",
+                                       hint="Redo (Ctrl+Shift+Z)")
+        with gui.add_folder("Getting started", expand_by_default=not app.session.design.modules):
+            self.start_md = add_markdown(gui, GETTING_STARTED)
+        # Seven tabs (two rows at most in the panel); the four views of the
+        # design's structure and physics share one, as tabs of their own.
         tabs = gui.add_tab_group()
         with tabs.add_tab("Build", icon=viser.Icon.PUZZLE):
             self.selection_md = add_markdown(gui)
@@ -99,57 +121,73 @@ class ClientPanel:
             self.attach_btn = gui.add_button("Attach", hint="Attach a new module by 'Its port' to the selected free port")
             self.connect_btn = gui.add_button("Connect selected ports", hint="Join the two selected free ports (closes a loop)")
             self.place_btn = gui.add_button("Place as new molecule", hint="Place a module of this type as the root of a new molecule")
-            self.new_btn = gui.add_button("New empty design", hint="Start from nothing (Undo brings the old design back)")
-            self.remove_btn = gui.add_button("Remove selected module", color="red")
-            self.clear_btn = gui.add_button("Clear selection")
+            self.clear_btn = gui.add_button("Clear selection", color="gray")
+            self.remove_btn = gui.add_button("Remove selected module", color="red",
+                                             hint="Asks first, naming what would float away with it")
         self._joints_tab = tabs.add_tab("Joints", icon=viser.Icon.ADJUSTMENTS)
         with self._joints_tab:
-            self.reset_btn = gui.add_button("Reset pose")
-            self.random_btn = gui.add_button("Random pose")
+            self.reset_btn = gui.add_button("Reset pose", color="gray")
+            self.random_btn = gui.add_button("Random pose", color="gray")
             self.collisions_md = add_markdown(gui, app.collisions_text())
             self.joints_md = add_markdown(gui)
-        with tabs.add_tab("AIM", icon=viser.Icon.TABLE):
-            self.aim_md = add_markdown(gui)
-        with tabs.add_tab("Graph", icon=viser.Icon.CHART_DOTS_3):
-            self.graph_html = add_html(gui)
-        with tabs.add_tab("Metrics", icon=viser.Icon.CHART_BAR):
-            self.metrics_md = add_markdown(gui)
-        with tabs.add_tab("Physics", icon=viser.Icon.WEIGHT):
-            self.physics_md = add_markdown(gui)
-            self.load_chart = add_html(gui)
-            self.worst_btn = gui.add_button("Worst case over the workspace",
-                                            hint=f"Sample {WORST_SAMPLES} collision-free poses for the largest load ratio")
-            self.worst_md = add_markdown(gui)
-        with tabs.add_tab("Surroundings", icon=viser.Icon.BOX):
-            self.env_tab = EnvironmentTab(self, gui)
         with tabs.add_tab("Pose", icon=viser.Icon.HAND_MOVE):
             from ._posing_tab import PosingTab
 
             self.posing_tab = PosingTab(self, gui)
+        with tabs.add_tab("Analysis", icon=viser.Icon.CHART_BAR):
+            views = gui.add_tab_group()
+            with views.add_tab("AIM", icon=viser.Icon.TABLE):
+                self.aim_md = add_markdown(gui)
+            with views.add_tab("Graph", icon=viser.Icon.CHART_DOTS_3):
+                self.graph_html = add_html(gui)
+                self.graph_dd = gui.add_dropdown("Select module", (NO_MODULE,), initial_value=NO_MODULE,
+                                                 hint="Selects the module in the 3-D view and the Build tab")
+            with views.add_tab("Metrics", icon=viser.Icon.LIST_NUMBERS):
+                self.metrics_md = add_markdown(gui)
+            with views.add_tab("Physics", icon=viser.Icon.WEIGHT):
+                self.physics_md = add_markdown(gui)
+                self.load_chart = add_html(gui)
+                self.worst_btn = gui.add_button("Worst case over the workspace", color="gray",
+                                                hint=f"Sample {WORST_SAMPLES} collision-free poses for the largest load ratio")
+                self.worst_md = add_markdown(gui)
+        with tabs.add_tab("Surroundings", icon=viser.Icon.BOX):
+            self.env_tab = EnvironmentTab(self, gui)
         with tabs.add_tab("Explore", icon=viser.Icon.SEARCH):
             self.explore_tab = ExploreTab(self, gui)
         with tabs.add_tab("Files", icon=viser.Icon.FILES):
-            self.dl_aim = gui.add_button("Download AIM JSON")
-            self.dl_design = gui.add_button("Download design JSON")
-            self.dl_urdf = gui.add_button("Download URDF")
-            self.upload = gui.add_upload_button("Open file (design or AIM JSON)", mime_type="application/json")
-            names = app.example_names() or ["(none)"]
+            labels = app.example_labels()
+            names = list(labels.values()) or ["(none)"]
             self.example_dd = gui.add_dropdown("Example", names, initial_value=names[0])
+            self.example_md = add_markdown(gui, app.example_description(self._example_name()))
             self.example_btn = gui.add_button("Open example")
+            self.upload = gui.add_upload_button("Open file (design or AIM JSON)", mime_type="application/json")
+            self.dl_design = gui.add_button("Download design JSON", color="gray", icon=viser.Icon.DOWNLOAD)
+            self.dl_aim = gui.add_button("Download AIM JSON", color="gray", icon=viser.Icon.DOWNLOAD)
+            self.dl_urdf = gui.add_button("Download URDF", color="gray", icon=viser.Icon.DOWNLOAD,
+                                          hint="For ROS and other URDF tools (one file; meshes named by path)")
+            self.dl_mjcf = gui.add_button("Download MJCF", color="gray", icon=viser.Icon.DOWNLOAD,
+                                          hint="For MuJoCo (one XML file; meshes named by path)")
+            self.new_btn = gui.add_button("New empty design", color="orange",
+                                          hint="Start from nothing (Undo brings the old design back)")
             self.files_md = add_markdown(gui, app.autosave_note())
+        self._commands()
 
         on = self.on
         on(self.undo_btn, lambda: self.run(lambda: app.session.undo()))
         on(self.redo_btn, lambda: self.run(lambda: app.session.redo()))
         on(self.type_dd, self._on_type_change, "on_update")
-        for dd in (self.port_dd, self.twist_dd, self.example_dd):
+        for dd in (self.port_dd, self.twist_dd):
             on(dd, lambda: None, "on_update")  # acknowledged, so a harness knows the choice arrived
+        on(self.example_dd, lambda: show(self.example_md, app.example_description(self._example_name())),
+           "on_update")
+        on(self.graph_dd, self._on_graph_choice, "on_update")
         on(self.attach_btn, self._attach)
         on(self.connect_btn, self._connect)
         on(self.place_btn, self._place)
         on(self.new_btn, lambda: self.run(lambda: app.session.replace(
             Design(catalog=app.session.catalog, environment=new_design_environment()), "new design"),
-                                           "new empty design (undo brings the old one back)"))
+                                           "new empty design (Undo brings the old one back). First: in the Build "
+                                           "tab pick a module type and press 'Place as new molecule'"))
         on(self.remove_btn, self._ask_remove)
         on(self.clear_btn, lambda: self.select(None))
         on(self.reset_btn, lambda: self.run(app.session.reset_pose))
@@ -157,6 +195,7 @@ class ClientPanel:
         on(self.dl_aim, lambda: self.download("design.aim.json", app.session.aim_json))
         on(self.dl_design, lambda: self.download("design.json", app.session.design_json))
         on(self.dl_urdf, lambda: self.download("design.urdf", app.session.urdf))
+        on(self.dl_mjcf, lambda: self.download("design.mjcf.xml", app.session.mjcf))
         upload, cid = self.upload, self.client.client_id
 
         async def record_upload(event) -> None:
@@ -179,6 +218,37 @@ class ClientPanel:
         self.port_dd.options = opts
         if self.port_dd.value not in opts:
             self.port_dd.value = opts[0]
+
+    def _commands(self) -> None:
+        """Keyboard shortcuts, through viser's command palette (Ctrl+K lists
+        them; a key pressed in a text field stays the field's)."""
+        gui, app, cid = self.client.gui, self.app, self.client.client_id
+        for label, key, mod, fn in (
+                ("Undo", "Z", "cmd/ctrl", lambda: app.session.undo()),
+                ("Redo", "Z", "cmd/ctrl+shift", lambda: app.session.redo()),
+                ("Redo", "Y", "cmd/ctrl", lambda: app.session.redo()),
+                ("Clear selection", None, None, lambda: self.select(None))):
+            cmd = gui.add_command(label, hotkey=key, modifier=mod)
+
+            async def record(event, fn=fn) -> None:
+                app.events.submit(PageEvent("action", cid, run=fn))
+
+            cmd.on_trigger(record)
+
+    def _example_name(self) -> str | None:
+        """The file name (stem) of the example the dropdown shows."""
+        labels, value = self.app.example_labels(), self.example_dd.value
+        return next((n for n, lab in labels.items() if lab == value), value if value in labels else None)
+
+    def _on_graph_choice(self) -> None:
+        m = self.graph_dd.value
+        if m == NO_MODULE:
+            return
+        self.graph_dd.value = NO_MODULE  # a command, not a state: choosing the same module again selects it again
+        if not self.app.session.design.has_module(m):
+            self.message(f"module {m} is no longer in the design", error=True)
+            return
+        self.on_module_click(m)
 
     # ----------------------------------------------------------- actions
     def on(self, handle, fn, method: str = "on_click") -> None:
@@ -217,19 +287,45 @@ class ClientPanel:
     def message(self, text: str, *, error: bool = False, warning: bool = False) -> None:
         """Show a message in this browser: a notification and the status line.
         ``error``: an edit was refused; ``warning``: something went wrong
-        around an edit that was made (a view, the autosave)."""
-        show(self.status, self._status_text(text, error or warning))
-        title, color = ("Refused", "red") if error else ("Warning", "yellow") if warning else ("Done", "green")
-        self.client.add_notification(title, text, color=color, auto_close_seconds=4.0 if title == "Done" else None,
-                                     with_close_button=True)
+        around an edit that was made (a view, the autosave).
 
-    def _status_text(self, text: str | None, error: bool = False) -> Md:
-        """The status line: our head, then the message as text (messages quote
-        what the user typed or a file held: never markup)."""
-        head = Md("**Modular Designer**")
-        if not text:
-            return head
-        return Md(f"{head}\n\n{'⚠ ' if error else ''}{esc(text)}")
+        Notifications close themselves (TOAST_SECONDS) and do not pile up: a
+        new one replaces the last of its kind (done / refused or warning). The
+        status line says the message until the design changes again."""
+        self._status = (text, error or warning, self.app.session.design, self.app.session.design.environment)
+        show(self.status, self._status_html(text, error or warning))
+        title, color = ("Refused", "red") if error else ("Warning", "yellow") if warning else ("Done", "green")
+        kind = "done" if title == "Done" else "problem"
+        old = self._toasts.pop(kind, None)
+        if old is not None:
+            try:
+                old.remove()
+            except Exception:  # noqa: BLE001 - closed by the user or already gone
+                pass
+        self._toasts[kind] = self.client.add_notification(title, text, color=color, with_close_button=True,
+                                                          auto_close_seconds=TOAST_SECONDS[title])
+
+    def _expire_status(self) -> None:
+        """After the design (or its surroundings) changed: a message about an
+        earlier state gives way to a line about this one."""
+        if self._status is None:
+            return
+        d = self.app.session.design
+        if self._status[2] is d and self._status[3] is d.environment:
+            return
+        self._status = None
+        show(self.status, self._status_html(None))
+
+    def _status_html(self, text: str | None, error: bool = False) -> Html:
+        """The status line: the message as text (messages quote what the user
+        typed or a file held: never markup), or a line on what to do now."""
+        if text is None:
+            d = self.app.session.design
+            text = ("The design is empty: in Build, pick a module type and press 'Place as new molecule'."
+                    if not d.modules else "Ready: click a green port to attach there, or a module to select it.")
+        style = ("height:3.9em;overflow-y:auto;font-size:0.85em;line-height:1.3em;padding:0.2em 0.4em;"
+                 "border-radius:4px;" + ("background:#fdecea;color:#8a1c12" if error else "background:#f1f3f5"))
+        return Html(f'<div class="designer-status" style="{style}">{"⚠ " if error else ""}') + text + Html("</div>")
 
     def run(self, fn, done: str | None = None) -> bool:
         try:
@@ -344,7 +440,10 @@ class ClientPanel:
             self.message(self._opened(f.name))
 
     def _open_example(self) -> None:
-        name = self.example_dd.value
+        name = self._example_name()
+        if name is None:
+            self.message(f"no example {self.example_dd.value!r}", error=True)
+            return
         if self.run(lambda: self.app.open_example(name)):
             self.select(None)
             self.message(self._opened(f"example {name}"))
@@ -356,6 +455,8 @@ class ClientPanel:
         env = d.environment
         if d.modules and (env is None or env.floor is None):
             return f"opened {what}; it stands on no floor: the Surroundings tab adds one"
+        if not d.modules:
+            return f"opened {what}: it is empty; in Build, pick a module type and press 'Place as new molecule'"
         return f"opened {what}"
 
     def slider_axis(self, key: tuple[str, int], design: Design) -> str | None:
@@ -432,8 +533,8 @@ class ClientPanel:
                 if len(aim.link_labels) == 0:
                     show(self.aim_md, Md("*empty design*"))
                 elif len(aim.link_labels) <= AIM_TABLE_MAX_LINKS:
-                    show(self.aim_md, Md(f"**AIM** ({len(aim.link_labels)} links x {len(aim.joint_labels)} joints)\n\n"
-                                         + aim.to_markdown(cell)))
+                    show(self.aim_md, Md(f"**AIM** ({len(aim.link_labels)} links x {len(aim.joint_labels)} joints)\n\n")
+                         + aim_markdown(aim))
                 else:
                     show(self.aim_md, Md(f"**AIM**: {len(aim.link_labels)} x {len(aim.joint_labels)}, too large to show "
                                          "as a table here; download it as AIM JSON from the Files tab."))
@@ -444,6 +545,10 @@ class ClientPanel:
                     self.app.refresh_derived()
                 self._sync_sliders(d)
                 self._show_selection()
+                self._expire_status()
+                opts = (NO_MODULE, *(m.id for m in d.modules))
+                if tuple(self.graph_dd.options) != opts:
+                    self.graph_dd.options = opts
             self._set_slider_values(d, None if structure else only_axes)
             self.posing_tab.show(structure=structure)
 
@@ -481,9 +586,9 @@ class ClientPanel:
                 label = names[s.start + k]
                 h = self._sliders.get(key)
                 if h is None:
+                    lo, hi, v0 = slider_range(np.degrees(lim[k]), float(np.degrees(q[s.start + k])), SLIDER_STEP)
                     with self._folders[m.id]:
-                        h = gui.add_slider(label, min=float(np.degrees(lim[k, 0])), max=float(np.degrees(lim[k, 1])),
-                                           step=0.5, initial_value=float(np.degrees(q[s.start + k])))
+                        h = gui.add_slider(label, min=lo, max=hi, step=SLIDER_STEP, initial_value=v0)
                     self._bind_slider(h, key)
                     self._sliders[key] = h
                 elif h.label != label:
@@ -580,6 +685,7 @@ class ClientPanel:
     def show_environment(self) -> None:
         with self._lock:
             self.env_tab.show()
+            self._expire_status()
 
     def show_explore(self) -> None:
         with self._lock:

@@ -13,8 +13,41 @@ from ..model import Design
 from ._markup import Html, Md, cell, esc, html_esc
 
 
+# What the Metrics tab calls each metric (designer.graph.metrics' keys, and the
+# two the app adds), in the order shown: (name a student reads, one line on what
+# it means). docs/metrics.md gives the definitions.
+METRICS: dict[str, tuple[str, str]] = {
+    "modules": ("Modules", "modules in the design"),
+    "links": ("Links (N)", "rigid bodies: the graph's vertices"),
+    "joints": ("Joints (M)", "internal joints and connectors: the graph's edges"),
+    "joints_by_type": ("Joints by type", "s spherical, r revolute, p prismatic, c connector"),
+    "dof": ("Joint freedoms (dof)", "sum over the joints: s = 3, r = p = 1, c = 0"),
+    "loops": ("Closed loops", "independent cycles of the graph, M - N + molecules"),
+    "mobility_gruebler": ("Mobility, Gruebler (dof)", "joint freedoms - 6 x loops (Gruebler-Kutzbach)"),
+    "rigid_loops": ("Rigid loops", "loops of connectors only: they remove no freedom"),
+    "mobility_effective": ("Mobility, effective (dof)", "joint freedoms - 6 x the loops that are not rigid"),
+    "complexity": ("Graph complexity (N + M)", "the paper's measure: links plus joints"),
+    "longest_chain": ("Longest chain (links)", "links on the longest path from a root to an end-effector"),
+    "diameter": ("Graph diameter (joints)", "most joints between two links of one molecule"),
+    "end_effectors": ("End-effectors", "leaf links and tool links, by AIM row label"),
+    "branch_points": ("Branch points", "links with three or more joints"),
+    "molecules": ("Molecules", "separate assemblies (the design is a colony of them)"),
+    "repeated_pattern": ("Repeated pattern", "the smallest unit the design is copies of"),
+    "robot_hash": ("Robot hash", "the same for the same robot, whatever the module ids and edit order"),
+    "same_robot_as": ("Same robot as", "examples or search results that are this robot"),
+}
+METRICS_HEAD = "| Metric | Value |"
+
+
+def metric_key(label: str) -> str:
+    """The metric key of a name the Metrics tab shows (or ``label`` itself)."""
+    return next((k for k, (name, _) in METRICS.items() if name == label), label)
+
+
 def metrics_markdown(m: dict) -> Md:
-    rows = ["| metric | value |", "|---|---|"]
+    """The metrics as a table of readable names and values, then what each means."""
+    rows = [METRICS_HEAD, "|---|---|"]
+    legend = []
     for k, v in m.items():
         if k == "repeated_pattern":
             v = "none" if v is None else f"{v['copies']} copies of a {v['unit_modules']}-module unit ({', '.join(v['unit_types'])})"
@@ -22,8 +55,39 @@ def metrics_markdown(m: dict) -> Md:
             v = ", ".join(f"{a}: {b}" for a, b in v.items()) or "none"
         elif isinstance(v, list):
             v = ", ".join(map(str, v)) or "none"
-        rows.append(f"| {cell(k)} | {cell(v)} |")
-    return Md("\n".join(rows))
+        name, meaning = METRICS.get(k, (k, ""))
+        rows.append(f"| {cell(name)} | {cell(v)} |")
+        if meaning:
+            legend.append(f"- *{esc(name)}*: {esc(meaning)}")
+    return Md("\n".join(rows) + "\n\n**What they mean**\n\n" + "\n".join(legend))
+
+
+def aim_markdown(aim) -> Md:
+    """The AIM as the paper prints it, its non-zero entries in bold, then a legend."""
+    head = "| | " + " | ".join(cell(x) for x in aim.joint_labels) + " | type |"
+    sep = "|---" * (len(aim.joint_labels) + 2) + "|"
+    rows = [f"| **{cell(lab)}** | " + " | ".join(f"**{int(v)}**" if v else "0" for v in row) + f" | {cell(t)} |"
+            for lab, row, t in zip(aim.link_labels, aim.matrix, aim.link_types)]
+    rows.append("| **type** | " + " | ".join(cell(x) for x in aim.joint_types) + " | 0 |")
+    legend = ("**How to read it**: a row per link (L1, L2, ...: each module's base link first), a column per "
+              "joint (J1, ...). An internal joint's column holds **-1** at the link it starts from and **1** at "
+              "the link it moves; a connector's column holds, at each of its two links, the **port number** "
+              "where they dock. Last row, the joint type: **s** spherical, **r** revolute, **p** prismatic, "
+              "**c** connector (rigid). Last column, the link's type code from the catalog (such as **P**).")
+    return Md("\n".join([head, sep, *rows]) + "\n\n" + legend)
+
+
+def slider_range(limits_deg, value_deg: float, step: float) -> tuple[float, float, float]:
+    """A slider's (min, max, initial value) in degrees, on its step's grid:
+    the limits rounded inwards (a slider never offers a value past a limit;
+    "-170.002307" reads "-170"), the value to the nearest step inside them,
+    so the page shows as many decimals as the step has."""
+    lo, hi = float(limits_deg[0]), float(limits_deg[1])
+    rlo, rhi = np.ceil(lo / step - 1e-9) * step, np.floor(hi / step + 1e-9) * step
+    if rlo > rhi:  # a range narrower than a step: keep it as it is
+        rlo, rhi = lo, hi
+    v = float(np.clip(np.round(value_deg / step) * step, rlo, rhi))
+    return float(rlo), float(rhi), v
 
 
 COLLISIONS_SHOWN = 6
@@ -86,7 +150,8 @@ def load_chart_svg(summary: dict | None) -> Html:
     x1 = left + scale
     rows.append(f'<line x1="{x1:.1f}" y1="4" x2="{x1:.1f}" y2="{h - 14}" stroke="#444" stroke-dasharray="3,2"/>'
                 f'<text x="{x1:.1f}" y="{h - 2}" text-anchor="middle" font-size="10">100% of the limit</text>')
-    head = f'<div style="font-size:11px">Load ratio |tau| / tau_max{" (" + note + ")" if note else ""}</div>'
+    head = (f'<div style="font-size:11px">Torque used at this pose, % of the servo\'s limit'
+            f'{" (" + note + ")" if note else ""}</div>')
     return Html(f'{head}<svg class="load-chart" xmlns="http://www.w3.org/2000/svg" width="{width}" height="{h}" '
             f'viewBox="0 0 {width} {h}">{"".join(rows)}</svg>')
 

@@ -21,6 +21,7 @@ metrics, messages. Example::
 
 from __future__ import annotations
 
+import html as _html
 import json
 import re
 import tempfile
@@ -85,16 +86,21 @@ def parse_aim_markdown(md: str) -> PageAim:
         link_labels=tuple(r[0].strip("*") for r in body),
         link_types=tuple(r[-1] for r in body),
         joint_types=tuple(types_row[1:-1]),
-        matrix=np.array([[int(x) for x in r[1:-1]] for r in body], dtype=int).reshape(len(body), len(head)),
+        matrix=np.array([[int(x.strip("*")) for x in r[1:-1]] for r in body], dtype=int).reshape(len(body), len(head)),
     )
 
 
 def parse_metrics_markdown(md: str) -> dict[str, str]:
+    """The metrics table's rows, by metric key (``mobility_gruebler``...): the
+    page shows readable names (``app._views.METRICS``), read back to keys."""
+    from ..app._views import metric_key
+
     out = {}
     for line in md.splitlines():
-        m = re.match(r"^\|\s*([a-z\\_]+)\s*\|\s*(.*?)\s*\|$", line)
-        if m and m.group(1) != "metric":
-            out[shown_text(m.group(1))] = shown_text(m.group(2))
+        cells = [shown_text(c.strip()) for c in _CELL_SPLIT.split(line.strip()[1:-1])] if line.startswith("|") else []
+        if len(cells) != 2 or cells[0] in ("Metric", "metric") or set(cells[0]) <= set("-"):
+            continue
+        out[metric_key(cells[0])] = cells[1]
     return out
 
 
@@ -142,7 +148,9 @@ class DesignerPage:
         designer computes the metrics off the edit path; this waits until the
         page has what the designer sent.)"""
         self.harness.settle(self)
-        md = self._md_starting("| metric | value |")
+        from ..app._views import METRICS_HEAD
+
+        md = self._md_starting(METRICS_HEAD)
         if md is None:
             raise LookupError("no metrics panel on the page")
         out: dict[str, Any] = {}
@@ -163,7 +171,13 @@ class DesignerPage:
         return self.client.wait_for(find, timeout=self.timeout)
 
     def status(self) -> str:
-        return self._text_starting("**Modular Designer**") or ""
+        """The status line's text (the latest message while it is true, else
+        what to do now)."""
+        for el in self.client.gui_elements("html"):
+            c = el.content or ""
+            if 'class="designer-status"' in c:
+                return _html.unescape(re.sub(r"<[^>]*>", "", c))
+        return ""
 
     def selection_text(self) -> str:
         for md in self.client.markdown_contents():
@@ -433,10 +447,12 @@ class DesignerPage:
         return self.client.world_transform(f"/environment/obstacle/{name}")
 
     def open_example(self, name: str, *, expect_refusal: bool = False) -> str | None:
+        """Open example ``name`` (its file name; the page lists it by its title)."""
         offered = self.client.gui_by_label("Example").props.get("options", ())
-        if name not in offered:
+        label = self.harness.app.example_labels().get(name, name)
+        if label not in offered:
             raise LookupError(f"the page offers no example {name!r} (offered: {_some(offered)})")
-        self.choose("Example", name)
+        self.choose("Example", label)
         return self.press("Open example", expect_refusal=expect_refusal)
 
     # ---------------------------------------------------------- explore
