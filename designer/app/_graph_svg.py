@@ -129,20 +129,31 @@ def layout(design: Design, g: nx.MultiGraph, width: float = PANEL_WIDTH) -> dict
 
 
 class _Placer:
-    """Boxes already on the picture; ``place`` puts a label at the first free candidate."""
+    """Boxes already on the picture (in a grid of CELL px, so a check looks
+    only at its neighbours); ``place`` puts a label at the first free candidate."""
+
+    CELL = 40.0
 
     def __init__(self, width: float, height: float):
-        self.boxes: list[tuple[float, float, float, float]] = []
+        self.grid: dict[tuple[int, int], list[tuple[float, float, float, float]]] = {}
         self.width, self.height = width, height
 
+    def _cells(self, box):
+        c = self.CELL
+        for i in range(int(box[0] // c), int(box[2] // c) + 1):
+            for j in range(int(box[1] // c), int(box[3] // c) + 1):
+                yield i, j
+
     def add(self, box) -> None:
-        self.boxes.append(box)
+        for k in self._cells(box):
+            self.grid.setdefault(k, []).append(box)
 
     def free(self, box) -> bool:
         x0, y0, x1, y1 = box
         if x0 < 1 or y0 < 1 or x1 > self.width - 1 or y1 > self.height - 1:
             return False
-        return all(x1 <= a or x0 >= c or y1 <= b or y0 >= d for a, b, c, d in self.boxes)
+        return all(x1 <= a or x0 >= c or y1 <= b or y0 >= d
+                   for k in self._cells(box) for a, b, c, d in self.grid.get(k, ()))
 
     def place(self, text: str, candidates, size: float = FONT) -> tuple[float, float]:
         """Centre of the chosen spot (the first free candidate, else the first)."""
@@ -247,10 +258,11 @@ def graph_svg(design: Design, *, width: float = PANEL_WIDTH, max_nodes: int = 40
         nodes.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="{r}" fill="{fill}" stroke="#224" '
                      f'data-link="{html_esc(n)}" data-module="{html_esc(attrs["module"])}"><title>{tip}</title></circle>')
         nodes.append(_text(x, y, n, fill="#000", weight="bold", cls="link-label"))
-    for n, (x, y) in P.items():  # each module's id once, beside its first link
-        m = g.nodes[n]["module"]
-        if any(g.nodes[o]["module"] == m and _num(o) < _num(n) for o in g.nodes):
-            continue
+    first: dict[str, str] = {}
+    for n in sorted(P, key=_num):
+        first.setdefault(g.nodes[n]["module"], n)
+    for m, n in first.items():  # each module's id once, beside its first link
+        x, y = P[n]
         cands = [(x + sx * (r + 4 + len(m) * CHAR_W * 0.45), y + sy) for sy in (0, -12, 12) for sx in (-1, 1)]
         cands += [(x, y - r - 7), (x, y + r + 7)]
         tx, ty = placer.place(m, cands, size=9)
