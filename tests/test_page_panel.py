@@ -6,8 +6,10 @@ shows (tab rows, overlapping labels) is in tests/test_browser_panel.py.
 
 from __future__ import annotations
 
+import json
 import re
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -112,7 +114,10 @@ def test_notifications_close_themselves_and_do_not_pile_up():
 def test_the_status_line_gives_way_when_the_design_changes():
     with DesignerHarness() as h:
         page = h.page()
-        page.open_example("fig4_two_chain")
+        # a file from before surroundings (no floor: the shipped examples all have one now)
+        old = json.loads((Path(__file__).resolve().parent.parent / "examples" / "fig4_two_chain.json").read_text())
+        old.pop("environment", None)
+        page.upload("old.json", json.dumps(old).encode())
         assert "stands on no floor" in page.status()
         page.set_floor("under the root module")
         assert "no floor" not in page.status()
