@@ -273,3 +273,16 @@ def test_undo_and_redo_have_keyboard_shortcuts():
         undo = next(u for u, c in page.client.commands.items() if c.get("label") == "Undo")
         page._do(lambda: page.client.trigger_command(undo), "the Undo shortcut")
         assert len(h.session.design.modules) == 4
+
+
+def test_the_surroundings_status_points_at_the_floor_field_where_it_is():
+    """(item 12) It said "Choose one above" of a field that sits below it."""
+    with DesignerHarness() as h:
+        page = h.page()
+        page.set_floor("none")
+        md = next(m for m in page.client.markdown_contents() if m.startswith("**No floor.**"))
+        assert "below" in md and "above" not in md
+        labels = [el.label for el in page.client.gui_elements() if el.label]
+        status = next(i for i, el in enumerate(page.client.gui_elements()) if (el.content or "").startswith("**No floor"))
+        floor = next(i for i, el in enumerate(page.client.gui_elements()) if el.label == "Floor")
+        assert floor > status, labels

@@ -146,7 +146,7 @@ class EnvironmentTab:
             except Exception:  # noqa: BLE001 - the status line is best effort
                 z = None
         if floor is None:
-            head = ("**No floor.** Choose one above so that the checks see where the robot stands."
+            head = ("**No floor.** Choose one in the Floor field below so that the checks see where the robot stands."
                     if d.modules else "**No floor.**")
         elif z is None:
             head = "**Floor**: under the root module (place a module first)."
