@@ -23,6 +23,7 @@ from ..examples import default_design
 from ..model import Design, DesignerError, FileFormatError, MeshLibrary, model_of
 from ..physics import collision_model_of
 from ..session import Change, Session
+from ._camera import frame_client, opens_design
 from ._events import EventWorker, PageEvent, merge_slider_runs
 from ._explorer import Explorer
 from ._graph_svg import graph_svg
@@ -211,9 +212,8 @@ class DesignerApp:
             client = ev.extra["client"]
             if ev.client_id not in self.server.get_clients():
                 return  # closed before its panel could be built: build nothing
-            client.camera.position = (0.32, -0.26, 0.24)
-            client.camera.look_at = (0.12, 0.045, 0.03)
             self._panels[ev.client_id] = ClientPanel(self, client)
+            frame_client(client, self.scene.frame_points(self.session.design, self.session.poses()), "Iso")
             return
         if ev.kind == "disconnect":
             self._panels.pop(ev.client_id, None)
@@ -322,6 +322,13 @@ class DesignerApp:
                         panel.show_environment()
                 except Exception as e:  # noqa: BLE001
                     problems.append(f"a page failed to show the change ({type(e).__name__}: {e})")
+        if structure and opens_design(change.description):  # a design opened: framed on every page
+            points = self.scene.frame_points(change.design, self.session.poses())
+            for panel in list(self._panels.values()):
+                try:
+                    frame_client(panel.client, points, "Iso")
+                except Exception:  # noqa: BLE001 - a gone browser
+                    pass
         for p in problems:
             self.session._warn(p)
         # The Physics view follows a moment later (at most every PHYSICS_EVERY_S

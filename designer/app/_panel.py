@@ -21,6 +21,7 @@ import numpy as np
 import viser
 
 from ..model import Design, DesignerError, EditError, PortRef, new_design_environment
+from ._camera import ViewControls
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._explore_tab import ExploreTab
@@ -102,6 +103,7 @@ class ClientPanel:
             self.new_btn = gui.add_button("New empty design", hint="Start from nothing (Undo brings the old design back)")
             self.remove_btn = gui.add_button("Remove selected module", color="red")
             self.clear_btn = gui.add_button("Clear selection")
+            self.view_controls = ViewControls(self, gui)
         self._joints_tab = tabs.add_tab("Joints", icon=viser.Icon.ADJUSTMENTS)
         with self._joints_tab:
             self.reset_btn = gui.add_button("Reset pose")

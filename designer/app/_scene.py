@@ -127,6 +127,7 @@ class SceneView:
         self._colliding: set = set()
         self._module_sig: dict[str, tuple] = {}  # module -> what its links' markers were made from
         self._env: dict[str, tuple[object, object, tuple]] = {}  # name -> (handle, shape, T_world)
+        self._boxes: dict[str, np.ndarray | None] = {}  # mesh -> its box's corners (for framing, picking)
         server.scene.add_frame(ROOT, show_axes=False)
         server.scene.add_frame(MESHES, show_axes=False)
         server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, position=(0.0, 0.0, -0.026))
@@ -344,6 +345,32 @@ class SceneView:
                 h.wxyz = vtf.SO3.from_matrix(M[:3, :3]).wxyz
                 h.position = M[:3, 3]
                 self._env[key] = (h, shape, T)
+
+    def frame_points(self, design: Design, poses: np.ndarray) -> np.ndarray:
+        """World points that bound what is drawn of ``design`` at ``poses``: the
+        corners of each link mesh's box (the link's origin if it has none)."""
+        model = model_of(design)
+        poses = np.asarray(poses, dtype=float)
+        out = []
+        for i, l in enumerate(model.links):
+            spec = design.type_of(l.module).links[l.index]
+            box = self._mesh_box(spec.mesh) if spec.mesh else None
+            T = poses[i]
+            out.append(T[:3, 3][None] if box is None else box @ T[:3, :3].T + T[:3, 3])
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
+    def _mesh_box(self, mesh: str) -> np.ndarray | None:
+        """The 8 corners of a mesh's bounding box in its link's frame (cached)."""
+        cache = self._boxes
+        if mesh not in cache:
+            try:
+                v = np.asarray(self.meshes.load(mesh).vertices, dtype=float)
+                lo, hi = v.min(axis=0), v.max(axis=0)
+                cache[mesh] = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                        for z in (lo[2], hi[2])])
+            except CatalogError:
+                cache[mesh] = None
+        return cache[mesh]
 
     def mesh_instances(self) -> dict[LinkRef, tuple[str, int]]:
         """Where each link's mesh is drawn: (batched mesh node, instance index)."""

@@ -259,6 +259,48 @@ class DesignerPage:
                 return n
         return None
 
+    # ------------------------------------------------------------ camera
+    def camera(self) -> dict[str, Any] | None:
+        """The camera the server last set on this page (``position``,
+        ``look_at``, ``up`` as arrays; None: it set none), from the messages
+        the page received."""
+        out: dict[str, Any] = {}
+        for m in self.client.messages:
+            t = m.get("type")
+            if t == "SetCameraPositionMessage":
+                out["position"] = np.asarray(m["position"], dtype=float)
+            elif t == "SetCameraLookAtMessage":
+                out["look_at"] = np.asarray(m["look_at"], dtype=float)
+            elif t == "SetCameraUpDirectionMessage":
+                out["up"] = np.asarray(m["position"] if "position" in m else m["up_direction"], dtype=float)
+        if "position" not in out or "look_at" not in out:
+            return None
+        out.setdefault("up", np.array([0.0, 0.0, 1.0]))
+        return out
+
+    def link_positions(self) -> dict[tuple[str, str], np.ndarray]:
+        """World position of every link frame as the page shows it."""
+        return {k: self.client.world_transform(n)[:3, 3] for k, n in self.link_frames().items()}
+
+    def in_free_view(self, points, width: int | None = None, height: int | None = None) -> np.ndarray:
+        """Pixel positions of world ``points`` through the page's camera, on a
+        canvas of this page's size (or ``width`` x ``height``)."""
+        from ..app._camera import CameraPose, project
+
+        cam = self.camera()
+        if cam is None:
+            raise LookupError("the server set no camera on this page")
+        sent = self.client.camera
+        w = width or sent["image_width"]
+        h = height or sent["image_height"]
+        return project(points, CameraPose(cam["position"], cam["look_at"], cam["up"]), sent["fov"], w, h)
+
+    def set_view(self, view: str) -> None:
+        """Press one of the *View* buttons: "Fit", "Front", "Side", "Top", "Iso"."""
+        el = self.client.gui_by_label("View")
+        self._do(lambda: self.client.send_message({"type": "GuiUpdateMessage", "uuid": el.uuid,
+                                                   "updates": {"value": view}}), f"the view {view!r}")
+
     def slider_degrees(self, axis: str) -> float:
         return float(self.client.gui_by_label(axis, type="slider").value)
 

@@ -1,0 +1,81 @@
+"""The 3-D view's behaviour through the harness (issue 17, items 1-4): the
+camera the server sets, the selection marker's pose, the highlight, clicks,
+the attach preview. What shows in a real browser is tests/test_browser_view.py."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from designer.app._camera import PANEL_PX, fit_camera, project
+from designer.testing import DesignerHarness
+
+
+@pytest.fixture
+def harness():
+    h = DesignerHarness(timeout=30.0)
+    try:
+        yield h
+    finally:
+        h.close()
+
+
+def _inside_free(page, points, width=640, height=480):
+    px = page.in_free_view(points, width, height)
+    free = width - PANEL_PX if width >= 576 else width
+    return bool(np.all((px[:, 0] >= 0) & (px[:, 0] <= free) & (px[:, 1] >= 0) & (px[:, 1] <= height))), px
+
+
+def _camera_messages(page) -> int:
+    return sum(1 for m in page.client.messages if m.get("type", "").startswith("SetCamera"))
+
+
+def test_fit_camera_puts_points_in_the_free_part():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        pts = rng.normal(size=(30, 3)) * rng.uniform(0.05, 1.0, 3) + rng.normal(size=3)
+        for direction in ((1, -1.2, 0.9), (0, -1, 0), (1, 0, 0), (0, -0.02, 1)):
+            for w, h in ((1600, 1000), (800, 700)):
+                pose = fit_camera(pts, direction, np.radians(75), w, h)
+                px = project(pts, pose, np.radians(75), w, h)
+                assert px[:, 0].min() >= 0 and px[:, 0].max() <= w - PANEL_PX, (w, px[:, 0].min(), px[:, 0].max())
+                assert px[:, 1].min() >= 0 and px[:, 1].max() <= h
+                # It fills the free part: the robot is not a speck.
+                assert np.ptp(px[:, 0]) > 0.25 * (w - PANEL_PX - 60) or np.ptp(px[:, 1]) > 0.25 * (h - 60)
+
+
+def test_opening_frames_edits_keep_the_camera_fit_and_views(harness):
+    page = harness.page()
+    for example in ("fig4_six_chain", "improv_arm", "fig3b_ring"):
+        page.open_example(example)
+        ok, px = _inside_free(page, np.array(list(page.link_positions().values())))
+        assert ok, (example, px)
+    # Edits keep the user's camera: no camera message after an attach, a slider move, undo of an edit.
+    page.client.set_camera(position=(2.0, 2.0, 2.0), look_at=(0.0, 0.0, 0.0))
+    n = _camera_messages(page)
+    page.click_port("m1", 2)
+    page.attach("robmat", port=1)
+    page.move_slider("J1_q1", 20.0)
+    page.press("Undo")
+    assert _camera_messages(page) == n
+    # Undoing an open frames again (the design before it).
+    page.open_example("fig4_six_chain")
+    page.client.set_camera(position=(3.0, 0.0, 3.0), look_at=(0.0, 0.0, 0.0))
+    n = _camera_messages(page)
+    page.press("Undo")
+    assert _camera_messages(page) > n
+    ok, px = _inside_free(page, np.array(list(page.link_positions().values())))
+    assert ok, px
+    # Fit: from where the user looks now; the standard views look from their side.
+    page.client.set_camera(position=(5.0, 1.0, 0.5), look_at=(0.0, 0.0, 0.0))
+    page.set_view("Fit")
+    cam = page.camera()
+    d = cam["position"] - cam["look_at"]
+    assert np.dot(d / np.linalg.norm(d), np.array([5.0, 1.0, 0.5]) / np.linalg.norm([5.0, 1.0, 0.5])) > 0.99
+    assert _inside_free(page, np.array(list(page.link_positions().values())))[0]
+    for view, axis in (("Front", (0, -1, 0)), ("Side", (1, 0, 0)), ("Top", (0, 0, 1)), ("Iso", (1, -1.2, 0.9))):
+        page.set_view(view)
+        cam = page.camera()
+        d = cam["position"] - cam["look_at"]
+        assert np.dot(d / np.linalg.norm(d), np.asarray(axis) / np.linalg.norm(axis)) > 0.99, view
+        assert _inside_free(page, np.array(list(page.link_positions().values())))[0], view
