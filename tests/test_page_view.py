@@ -79,3 +79,66 @@ def test_opening_frames_edits_keep_the_camera_fit_and_views(harness):
         d = cam["position"] - cam["look_at"]
         assert np.dot(d / np.linalg.norm(d), np.asarray(axis) / np.linalg.norm(axis)) > 0.99, view
         assert _inside_free(page, np.array(list(page.link_positions().values())))[0], view
+
+
+def _port_world(harness, module, port):
+    from designer.model import LinkRef, model_of
+
+    d, poses = harness.session.design, harness.session.poses()
+    t = d.type_of(module)
+    link = [l.name for l in t.links].index(t.port(port).link)
+    return poses[model_of(d).index[LinkRef(module, link)]] @ t.port(port).matrix
+
+
+def test_a_selected_port_shows_at_its_live_pose(harness):
+    page = harness.page()
+    page.open_example("fig4_six_chain")
+    page.move_slider("J1_q1", 35.0)
+    for module, port in (("m2", 3), ("m5", 2)):
+        page.click_port(module, port)
+        marks = [n for n in page.selection_nodes() if n.endswith(f"/port{port}_selected")]
+        assert len(marks) == 1, page.selection_nodes()
+        assert marks[0].rsplit("/", 2)[-2].startswith(f"{module}:"), marks  # under the port's own link frame
+        T = _port_world(harness, module, port)
+        np.testing.assert_allclose(page.client.world_transform(marks[0])[:3, 3], T[:3, 3] + T[:3, 2] * 0.007, atol=1e-6)
+    # It follows the link when a joint moves.
+    page.move_slider("J1_q1", -40.0)
+    T = _port_world(harness, "m5", 2)
+    mark = [n for n in page.selection_nodes() if n.endswith("/port2_selected")][0]
+    np.testing.assert_allclose(page.client.world_transform(mark)[:3, 3], T[:3, 3] + T[:3, 2] * 0.007, atol=1e-6)
+
+
+def test_a_selected_module_is_highlighted_on_its_page_only(harness):
+    page, other = harness.page(), harness.page()
+    page.open_example("fig4_six_chain")
+    page.click_module("m3")
+    marks = page.selection_nodes()
+    frames = {n for (m, _l), n in page.link_frames().items() if m == "m3"}
+    assert marks and {n.rsplit("/", 1)[0] for n in marks} == frames, (marks, frames)
+    for n in marks:
+        props = page.client.scene_node(n).props
+        assert 0 < props["opacity"] < 1 and tuple(props["color"]) != (0, 0, 0)
+    assert other.selection_nodes() == []
+    page.click_port("m1", 2)
+    assert all(n.endswith("_selected") for n in page.selection_nodes())  # the highlight went with the selection
+
+
+def test_a_click_through_a_port_selects_the_port_and_on_empty_space_clears(harness):
+    page = harness.page()
+    page.open_example("fig4_six_chain")
+    # A click on m2's mesh whose ray passes m2's free port 3 (as where the marker is half in the face).
+    T = _port_world(harness, "m2", 3)
+    c, n = T[:3, 3] + T[:3, 2] * 0.007, T[:3, 2]
+    page.click_module("m2", ray=(c + 0.5 * n + np.array([0.0, 0.0, 0.003]), -n))
+    assert "m2:3" in page.selection_text(), page.selection_text()
+    # From behind, port 3's face looks away: it does not take the click (the port facing the ray may).
+    page.press("Clear selection")
+    page.click_module("m2", ray=(c - 0.5 * n, n))
+    assert "m2:3" not in page.selection_text(), page.selection_text()
+    # A click in the view on a module keeps the selection; on empty space, clears it.
+    page.click_module("m2")
+    page.click_view(c + 0.5 * n, -n)
+    assert page.selection_text().startswith("Selected module: **m2**")
+    page.click_view((0.0, 0.0, 2.0), (0.0, 0.0, 1.0))
+    assert page.selection_text().startswith("Nothing selected"), page.selection_text()
+    assert page.selection_nodes() == []

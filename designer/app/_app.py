@@ -124,6 +124,7 @@ class DesignerApp:
             self.scene.sync(self.session.design, self.session.poses())
             self._unsubscribe = self.session.subscribe(self._on_change)
             self._unwarn = self.session.on_warning(self._on_warning)
+        self.server.scene.on_click()(self._scene_clicked)
         self.server.on_client_connect(self._client_connected)
         self.server.on_client_disconnect(self._client_disconnected)
         self._show_explore()
@@ -177,7 +178,14 @@ class DesignerApp:
 
     def _module_clicked(self, event, module: str) -> None:
         if event.client is not None:
-            self.events.submit(PageEvent("action", event.client.client_id, extra={"module_click": module}))
+            ray = (tuple(event.ray_origin), tuple(event.ray_direction)) if getattr(event, "ray_origin", None) else None
+            self.events.submit(PageEvent("action", event.client.client_id, extra={"module_click": module, "ray": ray}))
+
+    async def _scene_clicked(self, event) -> None:
+        """A click anywhere in the 3-D view (also on a node: then the node's own click decides)."""
+        if event.client is not None and event.ray_origin is not None:
+            self.events.submit(PageEvent("action", event.client.client_id,
+                                         extra={"scene_click": (tuple(event.ray_origin), tuple(event.ray_direction))}))
 
     # ---------------------------------------------------------- worker
     def _handle_events(self, batch: Sequence[PageEvent]) -> None:
@@ -227,7 +235,10 @@ class DesignerApp:
         if "port_click" in ev.extra:
             panel.on_port_click(*ev.extra["port_click"])
         elif "module_click" in ev.extra:
-            panel.on_module_click(ev.extra["module_click"])
+            panel.on_module_click(ev.extra["module_click"], ev.extra.get("ray"))
+        elif "scene_click" in ev.extra:  # on empty space: the selection is cleared
+            if not self.scene.ray_hits(self.session.design, self.session.poses(), *ev.extra["scene_click"]):
+                panel.select(None)
         elif ev.run is not None:
             ev.run() if ev.kind == "drag" else panel.run(ev.run)
 

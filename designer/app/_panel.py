@@ -30,6 +30,7 @@ from ._views import WORST_SAMPLES, worst_case_markdown
 
 AIM_TABLE_MAX_LINKS = 64
 TWIST_OPTIONS = ("0", "1", "2", "3")
+SELECTED_COLOR = (255, 190, 0)
 
 
 @dataclass
@@ -382,7 +383,15 @@ class ClientPanel:
             self.sel = Selection(ports=ports[-2:], module=None)
             self._show_selection()
 
-    def on_module_click(self, module: str) -> None:
+    def on_module_click(self, module: str, ray=None) -> None:
+        """A click on a module's mesh; one whose ray passes a free port's marker
+        (sunk in its face or partly behind a neighbour) selects the port."""
+        if ray is not None:
+            s = self.app.session
+            hit = self.app.scene.port_on_ray(s.design, s.poses(), *ray)
+            if hit is not None:
+                self.on_port_click(*hit)
+                return
         with self._lock:
             self.sel = Selection(module=module)
             self._show_selection()
@@ -412,13 +421,24 @@ class ClientPanel:
         for h in self._sel_nodes:
             h.remove()
         self._sel_nodes = []
-        for p in self.sel.ports:
+        scene, cs = self.app.scene, self.client.scene
+        for p in self.sel.ports:  # under the port's link frame, so it follows the link at its live pose
             t = d.type_of(p.module)
-            link = t.port(p.port).link
+            frame = scene.link_frame(p.module, t.port(p.port).link)
+            if frame is None:
+                continue
             T = t.port(p.port).matrix
-            self._sel_nodes.append(self.client.scene.add_icosphere(
-                f"/design/{p.module}/{link}/port{p.port}_selected", radius=0.011, color=(255, 200, 0),
+            self._sel_nodes.append(cs.add_icosphere(
+                f"{frame}/port{p.port}_selected", radius=0.011, color=SELECTED_COLOR,
                 position=T[:3, 3] + T[:3, 2] * 0.007, opacity=0.6, subdivisions=1))
+        if self.sel.module:  # a tinted hull around each of its links: this page's own highlight
+            for spec in d.type_of(self.sel.module).links:
+                frame = scene.link_frame(self.sel.module, spec.name)
+                hull = scene.hull(spec.mesh) if spec.mesh and frame else None
+                if hull is not None:
+                    self._sel_nodes.append(cs.add_mesh_simple(f"{frame}/selected_highlight", *hull,
+                                                              color=SELECTED_COLOR, opacity=0.45,
+                                                              cast_shadow=False, receive_shadow=False))
 
     # ------------------------------------------------------------ refresh
     def refresh(self, *, structure: bool, only_axes: set[str] | None = None) -> None:

@@ -127,7 +127,7 @@ class SceneView:
         self._colliding: set = set()
         self._module_sig: dict[str, tuple] = {}  # module -> what its links' markers were made from
         self._env: dict[str, tuple[object, object, tuple]] = {}  # name -> (handle, shape, T_world)
-        self._boxes: dict[str, np.ndarray | None] = {}  # mesh -> its box's corners (for framing, picking)
+        self._boxes: dict = {}  # mesh -> its box's corners (framing, picking); ('hull', mesh) -> highlight mesh
         server.scene.add_frame(ROOT, show_axes=False)
         server.scene.add_frame(MESHES, show_axes=False)
         server.scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.05, position=(0.0, 0.0, -0.026))
@@ -371,6 +371,83 @@ class SceneView:
             except CatalogError:
                 cache[mesh] = None
         return cache[mesh]
+
+    # ------------------------------------------------------------ picking
+    def link_frame(self, module: str, link: str) -> str | None:
+        """The scene name of a link's frame (``/design/m1:base/.../m2:end``), if drawn."""
+        for ref, nodes in self._links.items():
+            if ref.module == module and nodes.name.rsplit("/", 1)[-1] == link_key(module, link):
+                return nodes.name
+        return None
+
+    def free_port_poses(self, design: Design, poses: np.ndarray) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
+        """(module, port, marker centre, outward axis) in the world of every free port."""
+        model = model_of(design)
+        out = []
+        for m in design.modules:
+            t = design.type_of(m.id)
+            names = [l.name for l in t.links]
+            for p in design.free_ports(m.id):
+                port = t.port(p)
+                T = poses[model.index[LinkRef(m.id, names.index(port.link))]] @ port.matrix
+                out.append((m.id, p, T[:3, 3] + T[:3, 2] * PORT_RADIUS, T[:3, 2]))
+        return out
+
+    def port_on_ray(self, design: Design, poses: np.ndarray, origin, direction,
+                    tolerance: float = 1.8 * PORT_RADIUS) -> tuple[str, int] | None:
+        """The free port whose marker the ray passes (within ``tolerance``) and
+        whose face looks towards the ray's origin, nearest first: a click on a
+        port half sunk in its face or partly behind a neighbour."""
+        o, d = np.asarray(origin, float), np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        best = None
+        for m, p, c, n in self.free_port_poses(design, poses):
+            t = float(np.dot(c - o, d))
+            if t <= 0 or np.linalg.norm(o + t * d - c) > tolerance or np.dot(n, -d) < -0.2:
+                continue
+            if best is None or t < best[0]:
+                best = (t, m, p)
+        return None if best is None else (best[1], best[2])
+
+    def ray_hits(self, design: Design, poses: np.ndarray, origin, direction) -> bool:
+        """Whether a ray meets anything clickable: a link mesh's box or a free port's marker."""
+        o, d = np.asarray(origin, float), np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        if self.port_on_ray(design, poses, o, d, tolerance=1.5 * PORT_RADIUS) is not None:
+            return True
+        model = model_of(design)
+        for i, l in enumerate(model.links):
+            spec = design.type_of(l.module).links[l.index]
+            box = self._mesh_box(spec.mesh) if spec.mesh else None
+            if box is None:
+                continue
+            R, t = poses[i][:3, :3], poses[i][:3, 3]
+            ol, dl = R.T @ (o - t), R.T @ d
+            lo, hi = box.min(axis=0), box.max(axis=0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1, t2 = (lo - ol) / dl, (hi - ol) / dl
+            t1 = np.where(np.isnan(t1), -np.inf, t1)
+            t2 = np.where(np.isnan(t2), np.inf, t2)
+            near, far = np.minimum(t1, t2).max(), np.maximum(t1, t2).min()
+            if near <= far and far > 0:
+                return True
+        return False
+
+    def hull(self, mesh: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """A mesh's convex hull, grown 3 % about its centre (a highlight that wraps the mesh; cached)."""
+        key = ("hull", mesh)
+        if key not in self._boxes:
+            try:
+                import trimesh
+
+                data = self.meshes.load(mesh)
+                h = trimesh.Trimesh(data.vertices, data.faces, process=False).convex_hull
+                v = np.asarray(h.vertices, dtype=float)
+                c = 0.5 * (v.min(axis=0) + v.max(axis=0))
+                self._boxes[key] = ((c + (v - c) * 1.03).astype(np.float32), np.asarray(h.faces, dtype=np.uint32))
+            except CatalogError:
+                self._boxes[key] = None
+        return self._boxes[key]
 
     def mesh_instances(self) -> dict[LinkRef, tuple[str, int]]:
         """Where each link's mesh is drawn: (batched mesh node, instance index)."""

@@ -384,14 +384,44 @@ class DesignerPage:
                               f"(free ports: {_some(f'{m}:{p}' for m, p in self.free_port_markers())})")
         self._do(lambda: self.client.click_scene_node(name), f"clicking port {module}:{port}")
 
-    def click_module(self, module: str) -> None:
-        """Click one of the module's link meshes (an instance of a batched mesh)."""
-        inst = next((v for (m, _l), v in sorted(self.mesh_instances().items()) if m == module), None)
+    def click_module(self, module: str, *, ray=None) -> None:
+        """Click one of the module's link meshes (an instance of a batched mesh).
+        ``ray`` (origin, direction) is the click's ray as a browser sends it;
+        by default one that meets the module's first link and passes no free
+        port's marker (a click on the body, not on a port)."""
+        inst = next(((l, v) for (m, l), v in sorted(self.mesh_instances().items()) if m == module), None)
         if inst is None:
             mods = sorted({m for m, _l in self.link_frames()})
             raise LookupError(f"no module {module!r} with a mesh on the page (modules: {_some(mods)})")
-        group, k, _color = inst
-        self._do(lambda: self.client.click_scene_node(group, instance_index=k), f"clicking module {module}")
+        link, (group, k, _color) = inst
+        if ray is None:
+            ray = self._body_ray(module, link)
+        origin, direction = (np.asarray(v, dtype=float) for v in ray)
+        self._do(lambda: self.client.click_scene_node(group, instance_index=k, ray_origin=origin,
+                                                      ray_direction=direction), f"clicking module {module}")
+
+    def _body_ray(self, module: str, link: str):
+        scene, s = self.harness.app.scene, self.harness.session
+        c = self.link_pose(module, link)[:3, 3]
+        for u in np.random.default_rng(0).normal(size=(200, 3)):
+            u = u / np.linalg.norm(u)
+            origin = c + 2.0 * u
+            if scene.port_on_ray(s.design, s.poses(), origin, -u) is None:
+                return origin, -u
+        return c + np.array([0.0, 0.0, 2.0]), np.array([0.0, 0.0, -1.0])
+
+    def click_view(self, origin, direction) -> None:
+        """Click the 3-D view where the ray (origin, direction) points, as the
+        browser reports any click in the view (``ScenePointerMessage``)."""
+        msg = {"type": "ScenePointerMessage", "event_type": "click",
+               "ray_origin": [float(v) for v in origin], "ray_direction": [float(v) for v in direction],
+               "screen_pos": [[0.5, 0.5]], "modifier": None}
+        self._do(lambda: self.client.send_message(msg), "a click in the view")
+
+    def selection_nodes(self) -> list[str]:
+        """Scene names of this page's own selection marks (selected ports, highlighted links)."""
+        return sorted(n for n in self.client.scene_names("/design")
+                      if n.endswith("_selected") or n.endswith("/selected_highlight"))
 
     def attach(self, type_name: str, port: int, twist: int = 0, *, expect_refusal: bool = False) -> str | None:
         """Attach a new module of ``type_name`` by ``port`` at the selected free port."""
