@@ -142,3 +142,19 @@ def test_a_click_through_a_port_selects_the_port_and_on_empty_space_clears(harne
     page.click_view((0.0, 0.0, 2.0), (0.0, 0.0, 1.0))
     assert page.selection_text().startswith("Nothing selected"), page.selection_text()
     assert page.selection_nodes() == []
+
+
+def test_port_numbers_are_legible_and_hidden_behind_geometry(harness):
+    page = harness.page()
+    page.open_example("fig4_six_chain")
+    labels = [n for n in page.client.scene_names("/design") if n.endswith("/label") and "/port" in n]
+    assert labels
+    for n in labels:
+        props = page.client.scene_node(n).props
+        assert props["font_size_mode"] == "screen" and 12 * props["font_screen_scale"] >= 12.5, props  # CSS px
+        assert props["depth_test"], n  # a hidden face's number is not drawn through the module
+        # Outside its marker (a depth-tested label inside the sphere would be hidden by it).
+        marker = page.client.world_transform(n.rsplit("/", 1)[0])[:3, 3]
+        assert np.linalg.norm(page.client.world_transform(n)[:3, 3] - marker) >= 0.009
+    names = [n for n in page.client.scene_names("/design") if n.endswith("/name")]
+    assert names and all(12 * page.client.scene_node(n).props["font_screen_scale"] >= 13 for n in names)

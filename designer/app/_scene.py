@@ -37,6 +37,9 @@ from ..model import (
 )
 
 PORT_RADIUS = 0.007
+PORT_LABEL_SCALE = 1.1
+"""Port numbers: 13 CSS px (viser draws a screen label 12 px x its scale)."""
+NAME_LABEL_SCALE = 1.2
 FREE_PORT_COLOR = (40, 200, 90)
 COLLIDING_COLOR = (230, 30, 30)
 OBSTACLE_COLOR = (235, 140, 50)
@@ -170,8 +173,10 @@ class SceneView:
                 nodes = _LinkNodes(names[l], frame)
                 self._links[l] = nodes
                 if l.index == 0:
-                    nodes.extras["name"] = scene.add_label(f"{names[l]}/name", l.module, position=(0.0, 0.0, 0.0),
-                                                           font_screen_scale=0.8)
+                    box = self._mesh_box(spec.mesh) if spec.mesh else None  # at its mesh's centre, not a port's
+                    nodes.extras["name"] = scene.add_label(f"{names[l]}/name", l.module,
+                                                           position=(0.0, 0.0, 0.0) if box is None else box.mean(axis=0),
+                                                           font_screen_scale=NAME_LABEL_SCALE, anchor="center-center")
             t = design.type_of(l.module)
             is_leaf_end = len(t.links) >= 2 and l.index == len(t.links) - 1 and spec.name not in used_links.get(l.module, ())
             self._sync_extras(design, l, spec, nodes, free[l.module], is_root=(l.index == 0 and l.module in roots),
@@ -250,7 +255,9 @@ class SceneView:
             def make(p=p, T=T, nm=nm):
                 h = scene.add_icosphere(f"{base}/{nm}", radius=PORT_RADIUS, color=FREE_PORT_COLOR,
                                         position=T[:3, 3] + T[:3, 2] * PORT_RADIUS, subdivisions=1)
-                scene.add_label(f"{base}/{nm}/label", str(p), position=(0.0, 0.0, 0.0), font_screen_scale=0.7)
+                # Just outside the marker along the port's axis, hidden behind geometry (depth-tested).
+                scene.add_label(f"{base}/{nm}/label", str(p), position=T[:3, 2] * PORT_RADIUS * 1.6,
+                                font_screen_scale=PORT_LABEL_SCALE, depth_test=True, anchor="center-center")
                 if self.on_port_click is not None:
                     cb = self.on_port_click
 
