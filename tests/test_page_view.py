@@ -158,3 +158,16 @@ def test_port_numbers_are_legible_and_hidden_behind_geometry(harness):
         assert np.linalg.norm(page.client.world_transform(n)[:3, 3] - marker) >= 0.009
     names = [n for n in page.client.scene_names("/design") if n.endswith("/name")]
     assert names and all(12 * page.client.scene_node(n).props["font_screen_scale"] >= 13 for n in names)
+
+
+def test_marks_leave_no_empty_frames_behind(harness):
+    """viser gives a page's own nodes anchors for their parents: an attached,
+    highlighted module that is undone leaves no frame of it on that page."""
+    page = harness.page()
+    page.click_port(*page.free_port_markers()[-1])
+    page.attach("robmat", port=1)
+    new = harness.session.design.modules[-1].id
+    assert page.selection_nodes() and any(m == new for m, _l in page.link_frames())
+    page.press("Undo")
+    assert not any(m == new for m, _l in page.link_frames()), page.link_frames()
+    assert page.selection_nodes() == []

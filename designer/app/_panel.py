@@ -422,6 +422,12 @@ class ClientPanel:
             h.remove()
         self._sel_nodes = []
         scene, cs = self.app.scene, self.client.scene
+        # viser 1.1.1 gave this page's marks virtual anchors for their link frames
+        # (/design, /design/m1:base, ...): removed with them, or a removed link's
+        # frame would stay on this page as an empty anchor.
+        anchor = getattr(cs, "_handle_from_node_name", {}).get("/design")
+        if anchor is not None:
+            anchor.remove()
         for p in self.sel.ports:  # under the port's link frame, so it follows the link at its live pose
             t = d.type_of(p.module)
             frame = scene.link_frame(p.module, t.port(p.port).link)
