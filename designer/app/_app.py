@@ -24,6 +24,7 @@ from ..model import Design, DesignerError, FileFormatError, MeshLibrary, model_o
 from ..model._files import regular_files
 from ..physics import collision_model_of
 from ..session import Change, Session
+from ._camera import frame_client, opens_design
 from ._events import EventWorker, PageEvent, merge_slider_runs
 from ._explorer import Explorer
 from ._graph_svg import graph_svg
@@ -134,6 +135,7 @@ class DesignerApp:
             self._unsubscribe = self.session.subscribe(self._on_change)
             self._unwarn = self.session.on_warning(self._on_warning)
         self.events.schedule_once(("physics",), PHYSICS_EVERY_S, self._refresh_physics)  # joint loads in 3-D
+        self.server.scene.on_click()(self._scene_clicked)
         self.server.on_client_connect(self._client_connected)
         self.server.on_client_disconnect(self._client_disconnected)
         self._show_explore()
@@ -246,7 +248,14 @@ class DesignerApp:
 
     def _module_clicked(self, event, module: str) -> None:
         if event.client is not None:
-            self.events.submit(PageEvent("action", event.client.client_id, extra={"module_click": module}))
+            ray = (tuple(event.ray_origin), tuple(event.ray_direction)) if getattr(event, "ray_origin", None) else None
+            self.events.submit(PageEvent("action", event.client.client_id, extra={"module_click": module, "ray": ray}))
+
+    async def _scene_clicked(self, event) -> None:
+        """A click anywhere in the 3-D view (also on a node: then the node's own click decides)."""
+        if event.client is not None and event.ray_origin is not None:
+            self.events.submit(PageEvent("action", event.client.client_id,
+                                         extra={"scene_click": (tuple(event.ray_origin), tuple(event.ray_direction))}))
 
     # ---------------------------------------------------------- worker
     def _handle_events(self, batch: Sequence[PageEvent]) -> None:
@@ -284,9 +293,8 @@ class DesignerApp:
             client = ev.extra["client"]
             if ev.client_id not in self.server.get_clients():
                 return  # closed before its panel could be built: build nothing
-            client.camera.position = (0.32, -0.26, 0.24)
-            client.camera.look_at = (0.12, 0.045, 0.03)
             self._panels[ev.client_id] = ClientPanel(self, client)
+            frame_client(client, self.scene.frame_points(self.session.design, self.session.poses()), "Iso")
             return
         if ev.kind == "disconnect":
             self._panels.pop(ev.client_id, None)
@@ -300,7 +308,10 @@ class DesignerApp:
         if "port_click" in ev.extra:
             panel.on_port_click(*ev.extra["port_click"])
         elif "module_click" in ev.extra:
-            panel.on_module_click(ev.extra["module_click"])
+            panel.on_module_click(ev.extra["module_click"], ev.extra.get("ray"))
+        elif "scene_click" in ev.extra:  # on empty space: the selection is cleared
+            if not self.scene.ray_hits(self.session.design, self.session.poses(), *ev.extra["scene_click"]):
+                panel.select(None)
         elif ev.run is not None:
             ev.run() if ev.kind == "drag" else panel.run(ev.run)
 
@@ -395,6 +406,13 @@ class DesignerApp:
                         panel.show_environment()
                 except Exception as e:  # noqa: BLE001
                     problems.append(f"a page failed to show the change ({type(e).__name__}: {e})")
+        if structure and opens_design(change.description):  # a design opened: framed on every page
+            points = self.scene.frame_points(change.design, self.session.poses())
+            for panel in list(self._panels.values()):
+                try:
+                    frame_client(panel.client, points, "Iso")
+                except Exception:  # noqa: BLE001 - a gone browser
+                    pass
         for p in problems:
             self.session._warn(p)
         # The Physics view follows a moment later (at most every PHYSICS_EVERY_S

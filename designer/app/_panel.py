@@ -21,6 +21,7 @@ import numpy as np
 import viser
 
 from ..model import Design, DesignerError, EditError, PortRef, new_design_environment
+from ._camera import ViewControls
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._explore_tab import ExploreTab
@@ -41,6 +42,7 @@ GETTING_STARTED = Md(
     "4. **Understand it**: *Analysis* shows the AIM, the kinematic graph, the metrics and the torques.\n"
     "5. **Keep it**: *Files* downloads it (design, URDF, MJCF) and opens examples. Every edit can be "
     "undone (**Undo**, Ctrl+Z; Ctrl+K lists the commands).")
+SELECTED_COLOR = (255, 190, 0)
 
 
 @dataclass
@@ -124,6 +126,7 @@ class ClientPanel:
             self.clear_btn = gui.add_button("Clear selection", color="gray")
             self.remove_btn = gui.add_button("Remove selected module", color="red",
                                              hint="Asks first, naming what would float away with it")
+            self.view_controls = ViewControls(self, gui)
         self._joints_tab = tabs.add_tab("Joints", icon=viser.Icon.ADJUSTMENTS)
         with self._joints_tab:
             self.reset_btn = gui.add_button("Reset pose", color="gray")
@@ -493,7 +496,15 @@ class ClientPanel:
             self.sel = Selection(ports=ports[-2:], module=None)
             self._show_selection()
 
-    def on_module_click(self, module: str) -> None:
+    def on_module_click(self, module: str, ray=None) -> None:
+        """A click on a module's mesh; one whose ray passes a free port's marker
+        (sunk in its face or partly behind a neighbour) selects the port."""
+        if ray is not None:
+            s = self.app.session
+            hit = self.app.scene.port_on_ray(s.design, s.poses(), *ray)
+            if hit is not None:
+                self.on_port_click(*hit)
+                return
         with self._lock:
             self.sel = Selection(module=module)
             self._show_selection()
@@ -523,13 +534,30 @@ class ClientPanel:
         for h in self._sel_nodes:
             h.remove()
         self._sel_nodes = []
-        for p in self.sel.ports:
+        scene, cs = self.app.scene, self.client.scene
+        # viser 1.1.1 gave this page's marks virtual anchors for their link frames
+        # (/design, /design/m1:base, ...): removed with them, or a removed link's
+        # frame would stay on this page as an empty anchor.
+        anchor = getattr(cs, "_handle_from_node_name", {}).get("/design")
+        if anchor is not None:
+            anchor.remove()
+        for p in self.sel.ports:  # under the port's link frame, so it follows the link at its live pose
             t = d.type_of(p.module)
-            link = t.port(p.port).link
+            frame = scene.link_frame(p.module, t.port(p.port).link)
+            if frame is None:
+                continue
             T = t.port(p.port).matrix
-            self._sel_nodes.append(self.client.scene.add_icosphere(
-                f"/design/{p.module}/{link}/port{p.port}_selected", radius=0.011, color=(255, 200, 0),
+            self._sel_nodes.append(cs.add_icosphere(
+                f"{frame}/port{p.port}_selected", radius=0.011, color=SELECTED_COLOR,
                 position=T[:3, 3] + T[:3, 2] * 0.007, opacity=0.6, subdivisions=1))
+        if self.sel.module:  # a tinted hull around each of its links: this page's own highlight
+            for spec in d.type_of(self.sel.module).links:
+                frame = scene.link_frame(self.sel.module, spec.name)
+                hull = scene.hull(spec.mesh) if spec.mesh and frame else None
+                if hull is not None:
+                    self._sel_nodes.append(cs.add_mesh_simple(f"{frame}/selected_highlight", *hull,
+                                                              color=SELECTED_COLOR, opacity=0.45,
+                                                              cast_shadow=False, receive_shadow=False))
 
     # ------------------------------------------------------------ refresh
     def refresh(self, *, structure: bool, only_axes: set[str] | None = None) -> None:

@@ -37,6 +37,9 @@ from ..model import (
 )
 
 PORT_RADIUS = 0.007
+PORT_LABEL_SCALE = 1.1
+"""Port numbers: 13 CSS px (viser draws a screen label 12 px x its scale)."""
+NAME_LABEL_SCALE = 1.2
 FREE_PORT_COLOR = (40, 200, 90)
 COLLIDING_COLOR = (230, 30, 30)
 OBSTACLE_COLOR = (235, 140, 50)
@@ -134,6 +137,7 @@ class SceneView:
         self._module_sig: dict[str, tuple] = {}  # module -> what its links' markers were made from
         self._env: dict[str, tuple[object, object, tuple]] = {}  # name -> (handle, shape, T_world)
         self._loads: dict[LinkRef, tuple[str, object]] = {}  # joint's link -> (band, marker) drawn
+        self._boxes: dict = {}  # mesh -> its box's corners (framing, picking); ('hull', mesh) -> highlight mesh
         server.scene.add_frame(ROOT, show_axes=False)
         server.scene.add_frame(MESHES, show_axes=False)
         # The grid (and the shadows it receives) is drawn at the floor the checks
@@ -180,8 +184,10 @@ class SceneView:
                 nodes = _LinkNodes(names[l], frame)
                 self._links[l] = nodes
                 if l.index == 0:
-                    nodes.extras["name"] = scene.add_label(f"{names[l]}/name", l.module, position=(0.0, 0.0, 0.0),
-                                                           font_screen_scale=0.8)
+                    box = self._mesh_box(spec.mesh) if spec.mesh else None  # at its mesh's centre, not a port's
+                    nodes.extras["name"] = scene.add_label(f"{names[l]}/name", l.module,
+                                                           position=(0.0, 0.0, 0.0) if box is None else box.mean(axis=0),
+                                                           font_screen_scale=NAME_LABEL_SCALE, anchor="center-center")
             t = design.type_of(l.module)
             is_leaf_end = len(t.links) >= 2 and l.index == len(t.links) - 1 and spec.name not in used_links.get(l.module, ())
             self._sync_extras(design, l, spec, nodes, free[l.module], is_root=(l.index == 0 and l.module in roots),
@@ -260,7 +266,9 @@ class SceneView:
             def make(p=p, T=T, nm=nm):
                 h = scene.add_icosphere(f"{base}/{nm}", radius=PORT_RADIUS, color=FREE_PORT_COLOR,
                                         position=T[:3, 3] + T[:3, 2] * PORT_RADIUS, subdivisions=1)
-                scene.add_label(f"{base}/{nm}/label", str(p), position=(0.0, 0.0, 0.0), font_screen_scale=0.7)
+                # Just outside the marker along the port's axis, hidden behind geometry (depth-tested).
+                scene.add_label(f"{base}/{nm}/label", str(p), position=T[:3, 2] * PORT_RADIUS * 1.6,
+                                font_screen_scale=PORT_LABEL_SCALE, depth_test=True, anchor="center-center")
                 if self.on_port_click is not None:
                     cb = self.on_port_click
 
@@ -407,6 +415,109 @@ class SceneView:
                 scene.add_label(f"{parent}/load_{joint}/label", f"{joint}: over its torque limit",
                                 position=(0.0, 0.0, LOAD_RADIUS + 0.006), font_screen_scale=0.8)
             self._loads[l] = (band, h)
+
+    def frame_points(self, design: Design, poses: np.ndarray) -> np.ndarray:
+        """World points that bound what is drawn of ``design`` at ``poses``: the
+        corners of each link mesh's box (the link's origin if it has none)."""
+        model = model_of(design)
+        poses = np.asarray(poses, dtype=float)
+        out = []
+        for i, l in enumerate(model.links):
+            spec = design.type_of(l.module).links[l.index]
+            box = self._mesh_box(spec.mesh) if spec.mesh else None
+            T = poses[i]
+            out.append(T[:3, 3][None] if box is None else box @ T[:3, :3].T + T[:3, 3])
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
+    def _mesh_box(self, mesh: str) -> np.ndarray | None:
+        """The 8 corners of a mesh's bounding box in its link's frame (cached)."""
+        cache = self._boxes
+        if mesh not in cache:
+            try:
+                v = np.asarray(self.meshes.load(mesh).vertices, dtype=float)
+                lo, hi = v.min(axis=0), v.max(axis=0)
+                cache[mesh] = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                        for z in (lo[2], hi[2])])
+            except CatalogError:
+                cache[mesh] = None
+        return cache[mesh]
+
+    # ------------------------------------------------------------ picking
+    def link_frame(self, module: str, link: str) -> str | None:
+        """The scene name of a link's frame (``/design/m1:base/.../m2:end``), if drawn."""
+        for ref, nodes in self._links.items():
+            if ref.module == module and nodes.name.rsplit("/", 1)[-1] == link_key(module, link):
+                return nodes.name
+        return None
+
+    def free_port_poses(self, design: Design, poses: np.ndarray) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
+        """(module, port, marker centre, outward axis) in the world of every free port."""
+        model = model_of(design)
+        out = []
+        for m in design.modules:
+            t = design.type_of(m.id)
+            names = [l.name for l in t.links]
+            for p in design.free_ports(m.id):
+                port = t.port(p)
+                T = poses[model.index[LinkRef(m.id, names.index(port.link))]] @ port.matrix
+                out.append((m.id, p, T[:3, 3] + T[:3, 2] * PORT_RADIUS, T[:3, 2]))
+        return out
+
+    def port_on_ray(self, design: Design, poses: np.ndarray, origin, direction,
+                    tolerance: float = 1.8 * PORT_RADIUS) -> tuple[str, int] | None:
+        """The free port whose marker the ray passes (within ``tolerance``) and
+        whose face looks towards the ray's origin, nearest first: a click on a
+        port half sunk in its face or partly behind a neighbour."""
+        o, d = np.asarray(origin, float), np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        best = None
+        for m, p, c, n in self.free_port_poses(design, poses):
+            t = float(np.dot(c - o, d))
+            if t <= 0 or np.linalg.norm(o + t * d - c) > tolerance or np.dot(n, -d) < -0.2:
+                continue
+            if best is None or t < best[0]:
+                best = (t, m, p)
+        return None if best is None else (best[1], best[2])
+
+    def ray_hits(self, design: Design, poses: np.ndarray, origin, direction) -> bool:
+        """Whether a ray meets anything clickable: a link mesh's box or a free port's marker."""
+        o, d = np.asarray(origin, float), np.asarray(direction, float)
+        d = d / np.linalg.norm(d)
+        if self.port_on_ray(design, poses, o, d, tolerance=1.5 * PORT_RADIUS) is not None:
+            return True
+        model = model_of(design)
+        for i, l in enumerate(model.links):
+            spec = design.type_of(l.module).links[l.index]
+            box = self._mesh_box(spec.mesh) if spec.mesh else None
+            if box is None:
+                continue
+            R, t = poses[i][:3, :3], poses[i][:3, 3]
+            ol, dl = R.T @ (o - t), R.T @ d
+            lo, hi = box.min(axis=0), box.max(axis=0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1, t2 = (lo - ol) / dl, (hi - ol) / dl
+            t1 = np.where(np.isnan(t1), -np.inf, t1)
+            t2 = np.where(np.isnan(t2), np.inf, t2)
+            near, far = np.minimum(t1, t2).max(), np.maximum(t1, t2).min()
+            if near <= far and far > 0:
+                return True
+        return False
+
+    def hull(self, mesh: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """A mesh's convex hull, grown 3 % about its centre (a highlight that wraps the mesh; cached)."""
+        key = ("hull", mesh)
+        if key not in self._boxes:
+            try:
+                import trimesh
+
+                data = self.meshes.load(mesh)
+                h = trimesh.Trimesh(data.vertices, data.faces, process=False).convex_hull
+                v = np.asarray(h.vertices, dtype=float)
+                c = 0.5 * (v.min(axis=0) + v.max(axis=0))
+                self._boxes[key] = ((c + (v - c) * 1.03).astype(np.float32), np.asarray(h.faces, dtype=np.uint32))
+            except CatalogError:
+                self._boxes[key] = None
+        return self._boxes[key]
 
     def mesh_instances(self) -> dict[LinkRef, tuple[str, int]]:
         """Where each link's mesh is drawn: (batched mesh node, instance index)."""

@@ -273,6 +273,48 @@ class DesignerPage:
                 return n
         return None
 
+    # ------------------------------------------------------------ camera
+    def camera(self) -> dict[str, Any] | None:
+        """The camera the server last set on this page (``position``,
+        ``look_at``, ``up`` as arrays; None: it set none), from the messages
+        the page received."""
+        out: dict[str, Any] = {}
+        for m in self.client.messages:
+            t = m.get("type")
+            if t == "SetCameraPositionMessage":
+                out["position"] = np.asarray(m["position"], dtype=float)
+            elif t == "SetCameraLookAtMessage":
+                out["look_at"] = np.asarray(m["look_at"], dtype=float)
+            elif t == "SetCameraUpDirectionMessage":
+                out["up"] = np.asarray(m["position"] if "position" in m else m["up_direction"], dtype=float)
+        if "position" not in out or "look_at" not in out:
+            return None
+        out.setdefault("up", np.array([0.0, 0.0, 1.0]))
+        return out
+
+    def link_positions(self) -> dict[tuple[str, str], np.ndarray]:
+        """World position of every link frame as the page shows it."""
+        return {k: self.client.world_transform(n)[:3, 3] for k, n in self.link_frames().items()}
+
+    def in_free_view(self, points, width: int | None = None, height: int | None = None) -> np.ndarray:
+        """Pixel positions of world ``points`` through the page's camera, on a
+        canvas of this page's size (or ``width`` x ``height``)."""
+        from ..app._camera import CameraPose, project
+
+        cam = self.camera()
+        if cam is None:
+            raise LookupError("the server set no camera on this page")
+        sent = self.client.camera
+        w = width or sent["image_width"]
+        h = height or sent["image_height"]
+        return project(points, CameraPose(cam["position"], cam["look_at"], cam["up"]), sent["fov"], w, h)
+
+    def set_view(self, view: str) -> None:
+        """Press one of the *View* buttons: "Fit", "Front", "Side", "Top", "Iso"."""
+        el = self.client.gui_by_label("View")
+        self._do(lambda: self.client.send_message({"type": "GuiUpdateMessage", "uuid": el.uuid,
+                                                   "updates": {"value": view}}), f"the view {view!r}")
+
     def slider_degrees(self, axis: str) -> float:
         return float(self.client.gui_by_label(axis, type="slider").value)
 
@@ -356,14 +398,44 @@ class DesignerPage:
                               f"(free ports: {_some(f'{m}:{p}' for m, p in self.free_port_markers())})")
         self._do(lambda: self.client.click_scene_node(name), f"clicking port {module}:{port}")
 
-    def click_module(self, module: str) -> None:
-        """Click one of the module's link meshes (an instance of a batched mesh)."""
-        inst = next((v for (m, _l), v in sorted(self.mesh_instances().items()) if m == module), None)
+    def click_module(self, module: str, *, ray=None) -> None:
+        """Click one of the module's link meshes (an instance of a batched mesh).
+        ``ray`` (origin, direction) is the click's ray as a browser sends it;
+        by default one that meets the module's first link and passes no free
+        port's marker (a click on the body, not on a port)."""
+        inst = next(((l, v) for (m, l), v in sorted(self.mesh_instances().items()) if m == module), None)
         if inst is None:
             mods = sorted({m for m, _l in self.link_frames()})
             raise LookupError(f"no module {module!r} with a mesh on the page (modules: {_some(mods)})")
-        group, k, _color = inst
-        self._do(lambda: self.client.click_scene_node(group, instance_index=k), f"clicking module {module}")
+        link, (group, k, _color) = inst
+        if ray is None:
+            ray = self._body_ray(module, link)
+        origin, direction = (np.asarray(v, dtype=float) for v in ray)
+        self._do(lambda: self.client.click_scene_node(group, instance_index=k, ray_origin=origin,
+                                                      ray_direction=direction), f"clicking module {module}")
+
+    def _body_ray(self, module: str, link: str):
+        scene, s = self.harness.app.scene, self.harness.session
+        c = self.link_pose(module, link)[:3, 3]
+        for u in np.random.default_rng(0).normal(size=(200, 3)):
+            u = u / np.linalg.norm(u)
+            origin = c + 2.0 * u
+            if scene.port_on_ray(s.design, s.poses(), origin, -u) is None:
+                return origin, -u
+        return c + np.array([0.0, 0.0, 2.0]), np.array([0.0, 0.0, -1.0])
+
+    def click_view(self, origin, direction) -> None:
+        """Click the 3-D view where the ray (origin, direction) points, as the
+        browser reports any click in the view (``ScenePointerMessage``)."""
+        msg = {"type": "ScenePointerMessage", "event_type": "click",
+               "ray_origin": [float(v) for v in origin], "ray_direction": [float(v) for v in direction],
+               "screen_pos": [[0.5, 0.5]], "modifier": None}
+        self._do(lambda: self.client.send_message(msg), "a click in the view")
+
+    def selection_nodes(self) -> list[str]:
+        """Scene names of this page's own selection marks (selected ports, highlighted links)."""
+        return sorted(n for n in self.client.scene_names("/design")
+                      if n.endswith("_selected") or n.endswith("/selected_highlight"))
 
     def attach(self, type_name: str, port: int, twist: int = 0, *, expect_refusal: bool = False) -> str | None:
         """Attach a new module of ``type_name`` by ``port`` at the selected free port."""
