@@ -171,9 +171,10 @@ def _on_screen(camera: dict, p) -> tuple[float, float, float]:
 def test_a_new_obstacle_and_its_handle_appear_in_the_part_of_the_view_the_panel_leaves(example):
     with DesignerHarness() as h:
         page = h.page()
+        page.open_example(example)  # (opening frames the design; then the user turns the view)
         page.client.set_camera(position=(0.32, -0.26, 0.24), look_at=(0.12, 0.045, 0.03), up=(0, 0, 1),
                                image_size=(1600, 1000), fov=np.radians(50))
-        page.open_example(example)
+        h.settle(page)
         name = page.add_obstacle("box")
         for node in (f"/environment/obstacle/{name}", f"/environment_handles/{name}"):
             u, v, z = _on_screen(page.client.camera, page.client.world_position(node))
