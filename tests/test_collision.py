@@ -264,3 +264,137 @@ def test_the_attach_check_of_the_new_module_alone_agrees_with_full_queries():
             checked += 1
             found += bool(full)
     assert checked >= 40 and found >= 5
+
+
+# ------------------------------------------------ exact depths (issue 18)
+def probe_depth(shape_a, shape_b, q, floor_z=None) -> float:
+    """The collision model's depth of the probe's two shapes (tests/oracles.py)
+    with the second at q (x, y, z, then ZYX angles) in the first's frame, or
+    of the second below a floor at floor_z; 0 when it reports none."""
+    from designer.core._environment import ObstacleRef
+
+    from .oracles import probe_design
+
+    d = probe_design(shape_a, shape_b, floor_z=floor_z)
+    model = model_of(d)
+    first, last = model.links[0], model.links[-1]
+    want = {last, ObstacleRef("floor")} if floor_z is not None else {first, last}
+    return max([c.depth_m for c in collisions(d, np.asarray(q, dtype=float)) if {c.a, c.b} == want], default=0.0)
+
+
+def box(*size):
+    return {"type": "box", "size": list(size)}
+
+
+def cyl(r, length):
+    return {"type": "cylinder", "radius": r, "length": length}
+
+
+def ball(r):
+    return {"type": "sphere", "radius": r}
+
+
+def capsule(r, length):
+    return {"type": "capsule", "radius": r, "length": length}
+
+
+# Issue 18's repro: a rod of radius 15 mm through the base prism of the root module (a 50 mm cube
+# at the origin) is 25 + 15 = 40.0 mm deep; python-fcl's default EPA said 73.5 mm.
+ROD_THROUGH_L1 = {"name": "rod", "shape": {"type": "cylinder", "radius": 0.015, "length": 0.1},
+                  "T_world": [[0, 0, 1, 0], [0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 0, 1]]}
+HULL_BOX = {"type": "mesh", "file": "platform.stl"}  # its convex hull: a box 0.15 x 0.15 x 0.05
+Q90 = np.pi / 2
+
+# (first shape, second shape, the second's pose q, the exact depth (m), why)
+CLOSED_FORM = [
+    (box(0.05, 0.03, 0.04), box(0.05, 0.03, 0.04), [0.04, 0.005, 0, 0, 0, 0], 0.010,
+     "aligned boxes: the smallest overlap along an axis, x: 0.05 - 0.04"),
+    (box(0.05, 0.05, 0.05), cyl(0.015, 0.3), [0, 0, 0, 0, Q90, 0], 0.040,
+     "a rod of radius 15 mm through a 50 mm cube's centre: 25 + 15 mm (issue 18's rod through L1)"),
+    (cyl(0.03, 0.1), cyl(0.01, 0.3), [0, 0, 0, 0, Q90, 0], 0.040,
+     "a rod across a cylinder's axis: min(R + r, h + r) = 30 + 10 mm"),
+    (cyl(0.03, 0.1), box(0.3, 0.012, 0.012), [0, 0, 0, 0, 0, 0], 0.036,
+     "a bar across a cylinder: min(R + e, h + e) = 30 + 6 mm"),
+    (cyl(0.02, 0.1), ball(0.01), [0, 0, 0.035, 0, 0, 0], 0.025,
+     "a ball on a cylinder's axis: r + min(R, h - z) = 10 + min(20, 15) mm"),
+    (ball(0.02), ball(0.015), [0.02, 0.01, 0, 0, 0, 0], 0.035 - np.hypot(0.02, 0.01),
+     "two balls: r1 + r2 - distance"),
+    (box(0.05, 0.05, 0.05), ball(0.01), [0.02, 0, 0, 0, 0, 0], 0.015,
+     "a ball whose centre is 5 mm inside a face: r + 5 mm"),
+    (capsule(0.01, 0.05), capsule(0.012, 0.05), [0.015, 0, 0.01, 0, 0, 0], 0.007,
+     "parallel capsules 15 mm apart: r1 + r2 - 15 mm"),
+    (capsule(0.01, 0.04), box(0.04, 0.04, 0.02), [0, 0, 0.03, 0, 0, 0], 0.010,
+     "a capsule's end cap 10 mm into a box's bottom face: h + r - (30 - 10) mm"),
+    (HULL_BOX, box(0.05, 0.05, 0.05), [0.09, 0.02, 0, 0, 0, 0], 0.010,
+     "a mesh hull (a 150 mm plate) and a cube 10 mm into its side"),
+    (HULL_BOX, cyl(0.01, 0.5), [0, 0, 0, 0, Q90, 0], 0.035,
+     "a rod through the plate's centre, along x: h + r = 25 + 10 mm"),
+    (HULL_BOX, HULL_BOX, [0, 0, 0.04, 0, 0, 0], 0.010, "two plates stacked 40 mm apart: 50 - 40 mm"),
+]
+
+
+@pytest.mark.parametrize("shape_a, shape_b, q, depth, why", CLOSED_FORM, ids=[c[4].split(":")[0] for c in CLOSED_FORM])
+def test_depths_are_exact_in_closed_form_cases(shape_a, shape_b, q, depth, why):
+    """Each pair at a pose whose penetration depth (the shortest translation
+    that separates the two) has a closed form; python-fcl's default EPA gave
+    73.5 mm for the rod through the cube (40.0 mm)."""
+    assert probe_depth(shape_a, shape_b, q) == pytest.approx(depth, abs=0.5e-3)
+
+
+FLOOR_CASES = [
+    (box(0.05, 0.03, 0.04), [0, 0, 0.01, 0, 0, np.pi / 4], (0.015 + 0.02) / np.sqrt(2) - 0.01,
+     "a box turned 45 deg about x: its lowest edge"),
+    (cyl(0.02, 0.1), [0, 0, 0.02, 0, np.pi / 3, 0], 0.05 * 0.5 + 0.02 * np.sin(np.pi / 3) - 0.02,
+     "a cylinder tilted 60 deg: |n_z| h + r sqrt(1 - n_z^2) below its centre"),
+    (ball(0.02), [0.1, 0, 0.005, 0, 0, 0], 0.015, "a ball 15 mm into the floor"),
+    (capsule(0.01, 0.04), [0, 0, 0.02, 0, 0, 0], 0.01, "an upright capsule: h + r below its centre"),
+    (HULL_BOX, [0, 0, 0.01, 0, 0, 0], 0.015, "the plate's hull, flat, 15 mm into the floor"),
+]
+
+
+@pytest.mark.parametrize("shape, q, depth, why", FLOOR_CASES, ids=[c[3].split(":")[0] for c in FLOOR_CASES])
+def test_depths_below_the_floor_are_exact(shape, q, depth, why):
+    # The floor at z = 0; the probe's first shape (a small ball at the origin) is not compared.
+    assert probe_depth(ball(0.001), shape, q, floor_z=0.0) == pytest.approx(depth, abs=0.5e-3)
+
+
+KINDS = ("box", "cylinder", "sphere", "capsule", "mesh")
+KIND_PAIRS = [(a, b) for i, a in enumerate(KINDS) for b in KINDS[i:]] + [(k, "floor") for k in KINDS]
+
+
+@pytest.mark.parametrize("kind_a, kind_b", KIND_PAIRS, ids=[f"{a}-{b}" for a, b in KIND_PAIRS])
+def test_depths_agree_with_mujoco_geom_distance_at_random_poses(kind_a, kind_b):
+    """Every pair of shape kinds (and each kind against the floor) at 80
+    random relative poses, some deep (the centre of one inside the other),
+    some shallow, some apart: the collision model's depth is within 0.5 mm
+    of MuJoCo's signed distance (mj_geomDistance, on the probe's MJCF
+    export), and it reports nothing where MuJoCo has the two apart.
+    python-fcl's default EPA was off by up to 72 mm here (a cylinder against
+    a mesh hull); coal's own sphere-cylinder solver by 11 mm."""
+    mujoco = pytest.importorskip("mujoco")
+    from .oracles import geom_distance, mujoco_model, probe_design, random_probe_q, set_qpos
+
+    floor = kind_b == "floor"
+    d = probe_design("sphere", kind_a, floor_z=0.0) if floor else probe_design(kind_a, kind_b)
+    m, data = mujoco_model(d)
+    model = model_of(d)
+    first, last = model.links[0], model.links[-1]
+    from designer.core._environment import ObstacleRef
+
+    want = {last, ObstacleRef("floor")} if floor else {first, last}
+    rng = np.random.default_rng(KIND_PAIRS.index((kind_a, kind_b)))
+    deep = 0
+    for k in range(80):
+        q = random_probe_q(rng, (0.01, 0.03, 0.05)[k % 3])
+        set_qpos(m, data, d, q)
+        mujoco.mj_kinematics(m, data)
+        dist = geom_distance(m, data, "floor" if floor else "L1_collision1", "L7_collision1")
+        ours = [c.depth_m for c in collisions(d, q) if {c.a, c.b} == want]
+        if dist > 1e-4:
+            assert ours == [], (q, dist, ours)
+        elif -dist > tol.contact + 0.5e-3:
+            assert ours and abs(ours[0] + dist) <= 0.5e-3, (q, -dist, ours)
+            deep += 1
+        if ours:
+            assert abs(ours[0] + dist) <= 0.5e-3, (q, -dist, ours)
+    assert deep >= 20

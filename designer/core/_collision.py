@@ -19,8 +19,16 @@ The shapes are compiled once per structural edit into one broadphase
 structure (fcl's dynamic AABB tree) with each shape's fixed pose in its
 link; a query only updates the transforms of links that moved and asks fcl
 for the candidate pairs, so a slider move costs a few milliseconds at 64
-modules (``bench/bench_physics.py``). The narrow phase is fcl's (GJK/EPA on
-primitives and convex hulls); nothing here computes a contact itself.
+modules (``bench/bench_physics.py``).
+
+Depths: fcl's broadphase finds the candidate pairs and its boolean GJK test
+says whether they touch; the depth of a pair that does is coal's GJK/EPA
+(coal, the maintained fork of fcl, exact to about 1e-6 m on every primitive
+and convex hull, where python-fcl's default libccd EPA overestimates a
+cylinder's depth by up to 125%). A link below the floor is as deep as its
+lowest point (box corners, sphere and capsule ends, cylinder rims, hull
+vertices), which is the exact depth into a half space. Nothing here computes
+a contact between two shapes itself.
 """
 
 from __future__ import annotations
@@ -47,6 +55,65 @@ def _fcl():
     except ImportError as e:  # an optional dependency that fails only when used
         raise DesignerError("collision checks need python-fcl (pip install python-fcl)") from e
     return fcl
+
+
+def _coal():
+    try:
+        import coal
+    except ImportError as e:
+        raise DesignerError("collision depths need coal (pip install coal)") from e
+    return coal
+
+
+class _Depth:
+    """coal's GJK/EPA: the penetration depth of two convex shapes at their
+    world poses (metres, > 0), or None when they do not interpenetrate.
+
+    coal 3.0's own sphere-cylinder solver measures only along the radius
+    (a sphere whose centre is inside a cylinder near an end cap is given
+    up to 11 mm too much on the built-in sizes), so that pair goes through
+    GJK/EPA with the sphere as a capsule of length 0, the same solid."""
+
+    def __init__(self):
+        coal = self._coal = _coal()
+        req = coal.CollisionRequest()
+        req.enable_contact = True
+        req.num_max_contacts = 1
+        req.security_margin = 0.0
+        self._request = req
+        self._capsules: dict[int, tuple] = {}  # id(sphere) -> (sphere, the same as a capsule)
+
+    def _as_capsule(self, sphere):
+        got = self._capsules.get(id(sphere))
+        if got is None:
+            got = self._capsules[id(sphere)] = (sphere, self._coal.Capsule(sphere.radius, 0.0))
+        return got[1]
+
+    def transform(self, T: np.ndarray):
+        return self._coal.Transform3s(T[:3, :3], T[:3, 3])
+
+    def __call__(self, g1, T1, g2, T2) -> float | None:
+        """T1, T2: 4x4 poses or coal transforms (``transform(T)``)."""
+        coal = self._coal
+        if isinstance(T1, np.ndarray):
+            T1 = self.transform(T1)
+        if isinstance(T2, np.ndarray):
+            T2 = self.transform(T2)
+        t1, t2 = type(g1), type(g2)
+        if t1 is coal.Sphere and t2 is coal.Cylinder:
+            g1 = self._as_capsule(g1)
+        elif t2 is coal.Sphere and t1 is coal.Cylinder:
+            g2 = self._as_capsule(g2)
+        result = coal.CollisionResult()
+        if not coal.collide(g1, T1, g2, T2, self._request, result):
+            return None
+        return max(0.0, -float(result.getContact(0).penetration_depth))
+
+
+# fcl's boolean test (GJK without EPA): which candidate pairs touch. Its
+# contacts name the two geometries; the depth is then coal's.
+def _touch_request(fcl):
+    return fcl.CollisionRequest(num_max_contacts=1, enable_contact=False)
 
 
 @dataclass(frozen=True)
@@ -85,26 +152,34 @@ def link_dict(design: Design, ref: "LinkRef | ObstacleRef") -> dict:
 
 
 def _geometry(fcl, shape):
+    """(fcl geometry, coal geometry) of a primitive shape."""
     from ._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
 
+    coal = _coal()
     if isinstance(shape, BoxShape):
-        return fcl.Box(*shape.size)
+        return fcl.Box(*shape.size), coal.Box(*shape.size)
     if isinstance(shape, SphereShape):
-        return fcl.Sphere(shape.radius)
+        return fcl.Sphere(shape.radius), coal.Sphere(shape.radius)
     if isinstance(shape, CylinderShape):
-        return fcl.Cylinder(shape.radius, shape.length)
+        return fcl.Cylinder(shape.radius, shape.length), coal.Cylinder(shape.radius, shape.length)
     if isinstance(shape, CapsuleShape):
-        return fcl.Capsule(shape.radius, shape.length)
+        return fcl.Capsule(shape.radius, shape.length), coal.Capsule(shape.radius, shape.length)
     raise TypeError(f"unknown collision shape {shape!r}")
 
 
 def _convex_hull(fcl, meshes: "MeshLibrary", name: str):
+    """(fcl geometry, coal geometry) of the convex hull of a mesh file."""
     import trimesh
 
+    coal = _coal()
     data = meshes.load(name)
     hull = trimesh.Trimesh(data.vertices, data.faces, process=False).convex_hull
+    vertices = np.asarray(hull.vertices, dtype=float)
     faces = np.column_stack([np.full(len(hull.faces), 3), hull.faces]).ravel()
-    return fcl.Convex(np.asarray(hull.vertices, dtype=float), len(hull.faces), faces)
+    points, triangles = coal.StdVec_Vec3s(), coal.StdVec_Triangle()
+    points.extend(list(vertices))
+    triangles.extend([coal.Triangle(int(a), int(b), int(c)) for a, b, c in hull.faces])
+    return fcl.Convex(vertices, len(hull.faces), faces), coal.Convex(points, triangles)
 
 
 def _hull_lowest(vertices: np.ndarray):
@@ -112,8 +187,8 @@ def _hull_lowest(vertices: np.ndarray):
 
 
 def link_shapes(design: Design, ref: LinkRef, fcl, meshes: "MeshLibrary") -> list[tuple] | None:
-    """(fcl geometry, T_link_shape, lowest(T_world_shape) -> z) of one link's
-    shapes, or None if its type gives none."""
+    """((fcl geometry, coal geometry), T_link_shape, lowest(T_world_shape) -> z)
+    of one link's shapes, or None if its type gives none."""
     t = design.type_of(ref.module)
     spec = t.links[ref.index]
     col = getattr(spec, "collision", None)
@@ -188,6 +263,43 @@ def _joints_apart_pairs(design: Design, model) -> set[tuple[int, int]]:
     return out
 
 
+def weld_groups(model) -> np.ndarray:
+    """Per link of the model: which of its rigid groups it is in, as MuJoCo
+    welds the exported bodies (``body_weldid``): a link with no joint axis
+    to its parent in the spanning tree is in its parent's group, and the
+    links fixed to the world are in group -1, with the floor and the
+    obstacles. Two links of one group never move against each other (a
+    chord's two links may: the loop opens when q does not close it)."""
+    n = model.n_links
+    group = np.empty(n, dtype=int)
+    moves = (model.qidx >= 0).any(axis=1)
+    for i in range(n):  # topological order: a parent before its children
+        p = int(model.parent[i])
+        group[i] = i if moves[i] else (-1 if p < 0 else group[p])
+    return group
+
+
+def excluded_pairs(design: Design, model=None) -> set[tuple[int, int]]:
+    """The link pairs never checked (indices into ``model.links``, smaller
+    first): the two links of each internal joint, a type's own
+    ``collision_exclusions`` pairs, and its ``joints_apart`` rule. The MJCF
+    export excludes exactly these (and the faces its welds hold together)."""
+    model = model or model_of(design)
+    index = model.index
+    excluded: set[tuple[int, int]] = set()
+    for m in design.modules:
+        t = design.catalog[m.type]
+        for j in t.joints:
+            a, b = index[LinkRef(m.id, t.link_index(j.parent))], index[LinkRef(m.id, t.link_index(j.child))]
+            excluded.add((min(a, b), max(a, b)))
+        ex = t.collision_exclusions
+        if ex is not None:  # a module set's own pairs (e.g. Timor's ignore_collisions)
+            for pa, pb in ex.pairs:
+                a, b = index[LinkRef(m.id, t.link_index(pa))], index[LinkRef(m.id, t.link_index(pb))]
+                excluded.add((min(a, b), max(a, b)))
+    return excluded | _joints_apart_pairs(design, model)
+
+
 class CollisionModel:
     """A design's collision shapes in one broadphase structure (structure only;
     poses are given per query). Safe to share between threads."""
@@ -197,13 +309,15 @@ class CollisionModel:
 
         fcl = _fcl()
         self._fcl = fcl
+        self._depth = _Depth()
+        self._touch = _touch_request(fcl)
         meshes = meshes or default_mesh_library()
         model = model_of(design)
         self.n_links = model.n_links
         self.links = model.links
-        objects, owner_link, local = [], [], []
+        objects, owner_link, local, shapes_coal = [], [], [], []
         self._lowest: list = []  # per link object: T_world_shape -> its lowest world z
-        self._owner: dict[int, int] = {}  # id(geometry) -> object index
+        self._owner: dict[int, int] = {}  # id(fcl geometry) -> object index
         unchecked: set[str] = set()
         self.checked = np.zeros(model.n_links, dtype=bool)
         for i, ref in enumerate(model.links):
@@ -212,10 +326,11 @@ class CollisionModel:
                 unchecked.add(design.module(ref.module).type)
                 continue
             self.checked[i] = True
-            for geom, T, lowest in shapes:
+            for (geom, cgeom), T, lowest in shapes:
                 obj = fcl.CollisionObject(geom, fcl.Transform())
                 self._owner[id(geom)] = len(objects)
                 objects.append(obj)
+                shapes_coal.append(cgeom)
                 owner_link.append(i)
                 local.append(T)
                 self._lowest.append(lowest)
@@ -227,49 +342,43 @@ class CollisionModel:
         self.bodies: list = list(model.links)
         env = design.env
         self.floor_z: float | None = None
+        self._floor_body = -1
         if env.floor is not None:
             z = env.floor.z if env.floor.z != "auto" else floor_height(design, meshes)
             if z is not None:
-                # A half space (solid below z). Its AABB is infinite, which fcl's
-                # broadphase tree cannot hold: it is checked against each link object.
+                # A half space (solid below z): a shape is as deep in it as its lowest
+                # point is below z, computed exactly per shape (not in the broadphase,
+                # whose tree cannot hold an infinite box).
                 self.floor_z = float(z)
-                geom = fcl.Halfspace(np.array([0.0, 0.0, 1.0]), self.floor_z)
-                self._owner[id(geom)] = -1
-                self._floor = fcl.CollisionObject(geom, fcl.Transform())
                 self._floor_body = len(self.bodies)
                 self.bodies.append(ObstacleRef(FLOOR))
+        world = [np.full((4, 4), np.nan)] * len(objects)
         for ob in env.obstacles:
-            geom = _convex_hull(fcl, meshes, ob.shape.file) if ob.shape.type == "mesh" else _geometry(fcl, ob.shape)
+            geom, cgeom = (_convex_hull(fcl, meshes, ob.shape.file) if ob.shape.type == "mesh"
+                           else _geometry(fcl, ob.shape))
             T = ob.matrix
             self._owner[id(geom)] = len(objects)
             objects.append(fcl.CollisionObject(geom, fcl.Transform(T[:3, :3], T[:3, 3])))
+            shapes_coal.append(cgeom)
+            world.append(T)
             owner_link.append(len(self.bodies))
             self.bodies.append(ObstacleRef(ob.name))
         self._objects = objects
+        self._coal = shapes_coal  # per object: its coal geometry (the exact depths)
+        self._world = np.asarray(world, dtype=float).reshape(-1, 4, 4)  # per object: its pose at self._last
         self._obj_body = np.asarray(owner_link, dtype=int)
-        if self.floor_z is None:
-            self._floor, self._floor_body = None, -1
+        self._tf: dict = {}
+        # Per object: its rigid group (the environment is the world's, -1).
+        self._group = np.concatenate([weld_groups(model), np.full(len(self.bodies) - self.n_links, -1)])[self._obj_body]
+        self._rigid_depth: dict[tuple[int, int], float | None] = {}
         self._root_links = frozenset(i for i, ref in enumerate(model.links) if ref.module in design.root_poses)
-        # Pairs never checked: the two links of each internal joint.
         index = model.index
-        excluded: set[tuple[int, int]] = set()
-        for m in design.modules:
-            t = design.catalog[m.type]
-            for j in t.joints:
-                a, b = index[LinkRef(m.id, t.link_index(j.parent))], index[LinkRef(m.id, t.link_index(j.child))]
-                excluded.add((min(a, b), max(a, b)))
-            ex = t.collision_exclusions
-            if ex is not None:  # a module set's own pairs (e.g. Timor's ignore_collisions)
-                for pa, pb in ex.pairs:
-                    a, b = index[LinkRef(m.id, t.link_index(pa))], index[LinkRef(m.id, t.link_index(pb))]
-                    excluded.add((min(a, b), max(a, b)))
-        excluded |= _joints_apart_pairs(design, model)
         docked: set[tuple[int, int]] = set()
         for c in design.connections:
             la = index[LinkRef(c.a.module, design.type_of(c.a.module).link_index(design.type_of(c.a.module).port(c.a.port).link))]
             lb = index[LinkRef(c.b.module, design.type_of(c.b.module).link_index(design.type_of(c.b.module).port(c.b.port).link))]
             docked.add((min(la, lb), max(la, lb)))
-        self.excluded = frozenset(excluded)
+        self.excluded = frozenset(excluded_pairs(design, model))  # never checked
         self.docked = frozenset(docked)
         self._lock = threading.Lock()
         self._last = np.full((model.n_links, 4, 4), np.nan)
@@ -290,41 +399,69 @@ class CollisionModel:
             return
         which = np.flatnonzero(moved[self._obj_link])  # link objects only (the environment stays)
         world = poses[self._obj_link[which]] @ self._local[which]
-        fcl = self._fcl
-        for k, T in zip(which, world):
-            self._objects[k].setTransform(fcl.Transform(T[:3, :3], T[:3, 3]))
+        self._world[which] = world
+        self._tf = {}  # coal transforms of self._world, made when a depth needs them
+        objects = self._objects
+        for k, T in zip(which, world):  # (a quarter cheaper than setTransform(fcl.Transform(R, t)))
+            o = objects[k]
+            o.setRotation(T[:3, :3])
+            o.setTranslation(T[:3, 3])
         self._manager.update()
         self._last = poses.copy()
         self._cache = None  # it described the old poses (contacts() rebuilds it)
 
-    def _pair(self, c) -> tuple[int, int] | None:
-        """The (body, body) pair of a contact, None for pairs not checked
+    def _pair_of(self, k1: int, k2: int) -> tuple[int, int] | None:
+        """The (body, body) pair of two objects, None for pairs not checked
         (one body, an internal joint, or two pieces of the environment)."""
-        i, j = self._body_of(c.o1), self._body_of(c.o2)
+        i, j = int(self._obj_body[k1]), int(self._obj_body[k2])
         p = (min(i, j), max(i, j))
         if i == j or p[0] >= self.n_links or p in self.excluded:
             return None
         return p
 
+    def _touching(self, o1, o2) -> tuple[int, int] | None:
+        """The two objects' indices if fcl's boolean test says they touch."""
+        fcl = self._fcl
+        result = fcl.CollisionResult()
+        if not fcl.collide(o1, o2, self._touch, result):
+            return None
+        c = result.contacts[0]
+        return self._owner[id(c.o1)], self._owner[id(c.o2)]
+
+    def _object_depth(self, k1: int, k2: int) -> float | None:
+        """coal's depth of two objects at their current poses. Two objects
+        of one rigid group (``weld_groups``) never move against each other:
+        theirs is computed once."""
+        rigid = self._group[k1] == self._group[k2]
+        if rigid and (k1, k2) in self._rigid_depth:
+            return self._rigid_depth[(k1, k2)]
+        tf = self._tf
+        t1, t2 = tf.get(k1), tf.get(k2)
+        if t1 is None:
+            t1 = tf[k1] = self._depth.transform(self._world[k1])
+        if t2 is None:
+            t2 = tf[k2] = self._depth.transform(self._world[k2])
+        d = self._depth(self._coal[k1], t1, self._coal[k2], t2)
+        if rigid:
+            self._rigid_depth[(k1, k2)] = d
+        return d
+
     def _body_ref(self, geom):
-        """The LinkRef or ObstacleRef a geometry of this model belongs to (None if not ours)."""
+        """The LinkRef or ObstacleRef an fcl geometry of this model belongs to (None if not ours)."""
         k = self._owner.get(id(geom))
         if k is None:
             return None
-        return self.bodies[self._floor_body if k < 0 else int(self._obj_body[k])]
+        return self.bodies[int(self._obj_body[k])]
 
-    def _body_of(self, geom) -> int:
-        k = self._owner[id(geom)]
-        return self._floor_body if k < 0 else int(self._obj_body[k])
-
-    def _floor_checks(self, visit) -> None:
-        """``visit(link object, floor object)`` for every link object (the floor
-        is not in the broadphase); stops when visit returns True."""
-        if self._floor is None:
+    def _floor_depths(self, objects) -> Iterable[tuple[int, float]]:
+        """(link, depth below the floor) of the given link objects that reach below it."""
+        if self.floor_z is None:
             return
-        for k in range(self._n_link_objects):
-            if visit(self._objects[k], self._floor):
-                return
+        z, world, lowest, link = self.floor_z, self._world, self._lowest, self._obj_link
+        for k in objects:
+            d = z - lowest[k](world[k])
+            if d > 0.0:
+                yield int(link[k]), d
 
     # ---------------------------------------------------------- queries
     def contacts(self, poses: np.ndarray) -> list[Contact]:
@@ -337,7 +474,7 @@ class CollisionModel:
         have changed. Those are found by colliding the smaller set (in a small
         broadphase tree of its own) against the design's tree, and the other
         pairs keep their last result. Anything else is a full query."""
-        if not self._objects and self._floor is None:
+        if not self._objects:
             return []
         poses = np.asarray(poses, dtype=float)
         assert poses.shape == (self.n_links, 4, 4), f"expected ({self.n_links}, 4, 4) link poses, got {poses.shape}"
@@ -368,28 +505,33 @@ class CollisionModel:
         delta = poses[idx] @ inv  # the motion of each moved link, in the world
         return moved if np.all(np.abs(delta - delta[0]) <= 1e-9) else None
 
-    def _collect(self, deepest: dict, request, keep=None):
-        fcl = self._fcl
+    def _collect(self, deepest: dict, keep=None):
+        """A broadphase callback that records each checked pair's deepest
+        contact in ``deepest`` (pairs for which ``keep(pair)`` holds)."""
 
         def callback(o1, o2, _data):
-            result = fcl.CollisionResult()
-            if fcl.collide(o1, o2, request, result):
-                for c in result.contacts:
-                    p = self._pair(c)
-                    if p is not None and (keep is None or keep(p)) and c.penetration_depth > deepest.get(p, -1.0):
-                        deepest[p] = float(c.penetration_depth)
+            ks = self._touching(o1, o2)
+            if ks is not None:
+                p = self._pair_of(*ks)
+                if p is not None and (keep is None or keep(p)):
+                    d = self._object_depth(*ks)
+                    if d is not None and d > deepest.get(p, -1.0):
+                        deepest[p] = d
             return False
 
         return callback
 
+    def _floor_into(self, deepest: dict, objects) -> None:
+        fb = self._floor_body
+        for i, d in self._floor_depths(objects):
+            if d > deepest.get((i, fb), -1.0):
+                deepest[(i, fb)] = d
+
     def _full_query(self, poses: np.ndarray) -> dict[tuple[int, int], float]:
         deepest: dict[tuple[int, int], float] = {}
-        request = self._fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
-        callback = self._collect(deepest, request)
         self._set_poses(poses)
-        if self._objects:
-            self._manager.collide(None, callback)
-        self._floor_checks(lambda o, f: callback(o, f, None))
+        self._manager.collide(None, self._collect(deepest))
+        self._floor_into(deepest, range(self._n_link_objects))
         return deepest
 
     def _incremental_query(self, poses: np.ndarray, moved_links: np.ndarray) -> None:
@@ -407,41 +549,37 @@ class CollisionModel:
 
         # Forget the pairs across the cut; the others have not changed.
         self._cache = {p: d for p, d in cache.items() if not across(p)}
-        request = fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
-        callback = self._collect(self._cache, request, keep=across)
+        callback = self._collect(self._cache, keep=across)
         side = np.flatnonzero(moved_obj) if moved_obj.sum() <= (~moved_obj).sum() else np.flatnonzero(~moved_obj)
         if side.size:
             small = fcl.DynamicAABBTreeCollisionManager()
             small.registerObjects([self._objects[k] for k in side])
             small.setup()
             self._manager.collide(small, None, callback)
-        if self._floor is not None:  # the floor does not move: only the moved links' shapes can meet it anew
-            for k in np.flatnonzero(moved_obj[:n_link_obj]):
-                callback(self._objects[k], self._floor, None)
+        # The floor does not move: only the moved links' shapes can meet it anew.
+        self._floor_into(self._cache, np.flatnonzero(moved_obj[:n_link_obj]))
 
     def any_contact(self, poses: np.ndarray) -> bool:
         """Whether any pair interpenetrates deeper than ``tol.contact`` (stops
         at the first; for sampling)."""
         if not self._objects:
             return False
-        fcl = self._fcl
         hit = [False]
-        request = fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
 
         def callback(o1, o2, _data):
-            result = fcl.CollisionResult()
-            if fcl.collide(o1, o2, request, result):
-                for c in result.contacts:
-                    if c.penetration_depth > tol.contact and self._pair(c) is not None:
-                        hit[0] = True
-                        return True  # done
+            ks = self._touching(o1, o2)
+            if ks is not None and self._pair_of(*ks) is not None:
+                d = self._object_depth(*ks)
+                if d is not None and d > tol.contact:
+                    hit[0] = True
+                    return True  # done
             return False
 
         with self._lock:
             self._set_poses(poses)
+            if any(d > tol.contact for _, d in self._floor_depths(range(self._n_link_objects))):
+                return True
             self._manager.collide(None, callback)
-            if not hit[0]:
-                self._floor_checks(lambda o, f: callback(o, f, None))
         return hit[0]
 
     def min_clearance(self, poses: np.ndarray) -> tuple[float | None, tuple[LinkRef, LinkRef] | None]:
@@ -454,15 +592,13 @@ class CollisionModel:
         best = [np.inf, None]
         request = fcl.DistanceRequest()
 
-        floor = self._floor_body
-
         def callback(o1, o2, _data):
             result = fcl.DistanceResult()
             d = fcl.distance(o1, o2, request, result)
-            i, j = self._body_of(result.o1), self._body_of(result.o2)
+            i = int(self._obj_body[self._owner[id(result.o1)]])
+            j = int(self._obj_body[self._owner[id(result.o2)]])
             p = (min(i, j), max(i, j))
-            resting = p[1] == floor and p[0] in self._root_links  # the root module stands on the floor
-            if i != j and p[0] < self.n_links and p not in self.excluded and p not in self.docked and not resting:
+            if i != j and p[0] < self.n_links and p not in self.excluded and p not in self.docked:
                 d = max(float(d), 0.0)
                 if d < best[0]:
                     best[0], best[1] = d, p
@@ -471,15 +607,14 @@ class CollisionModel:
         with self._lock:
             self._set_poses(poses)
             self._manager.distance(None, callback)
-        if self._floor is not None:  # fcl cannot measure to a half space: each shape's lowest point
-            world = np.asarray(poses, dtype=float)[self._obj_link] @ self._local
-            for k in range(self._n_link_objects):
-                i = int(self._obj_link[k])
-                if i in self._root_links:
-                    continue  # the root module stands on the floor
-                d = max(self._lowest[k](world[k]) - self.floor_z, 0.0)
-                if d < best[0]:
-                    best[0], best[1] = d, (i, self._floor_body)
+            if self.floor_z is not None:  # fcl cannot measure to a half space: each shape's lowest point
+                for k in range(self._n_link_objects):
+                    i = int(self._obj_link[k])
+                    if i in self._root_links:
+                        continue  # the root module stands on the floor
+                    d = max(self._lowest[k](self._world[k]) - self.floor_z, 0.0)
+                    if d < best[0]:
+                        best[0], best[1] = d, (i, self._floor_body)
         if best[1] is None:
             return None, None
         i, j = best[1]
@@ -565,17 +700,17 @@ def new_module_contacts(before: Design, after: Design, module_id: str, meshes: "
     m_after = model_of(after)
     P_after = m_after.fk(after.q_vector())
     new_refs = [LinkRef(module_id, k) for k in range(len(after.type_of(module_id).links))]
-    objs, owner, lowest = [], {}, []
+    objs, owner, shapes_new = [], {}, []  # owner: id(fcl geometry) -> index into shapes_new
     for ref in new_refs:
         shapes = link_shapes(after, ref, fcl, meshes)
         if shapes is None:
             continue
         T_link = P_after[m_after.index[ref]]
-        for geom, T, low in shapes:
+        for (geom, cgeom), T, low in shapes:
             W = T_link @ T
-            owner[id(geom)] = ref
+            owner[id(geom)] = len(shapes_new)
             objs.append(fcl.CollisionObject(geom, fcl.Transform(W[:3, :3], W[:3, 3])))
-            lowest.append((ref, low, W))
+            shapes_new.append((ref, cgeom, W, low))
     if not objs:
         return []
     t = after.type_of(module_id)
@@ -586,27 +721,33 @@ def new_module_contacts(before: Design, after: Design, module_id: str, meshes: "
     excluded |= {frozenset((links_after[i], links_after[j])) for i, j in _joints_apart_pairs(after, m_after)
                  if links_after[i].module == module_id or links_after[j].module == module_id}
     deepest: dict[frozenset, float] = {}
-    request = fcl.CollisionRequest(num_max_contacts=4, enable_contact=True)
+    request = _touch_request(fcl)
 
     def side(geom):
-        if id(geom) in owner:
-            return owner[id(geom)]
-        return cm._body_ref(geom)
+        """(body, coal geometry, world pose) of an fcl geometry, or None."""
+        k = owner.get(id(geom))
+        if k is not None:
+            ref, cgeom, W, _ = shapes_new[k]
+            return ref, cgeom, W
+        k = cm._owner.get(id(geom))
+        if k is None:
+            return None
+        return cm.bodies[int(cm._obj_body[k])], cm._coal[k], cm._world[k]
 
     def callback(o1, o2, _data):
         result = fcl.CollisionResult()
         if fcl.collide(o1, o2, request, result):
-            for c in result.contacts:
-                a, b = side(c.o1), side(c.o2)
-                if a is None or b is None or a == b:
-                    continue
-                if not (a in new_refs or b in new_refs):
-                    continue
-                key = frozenset((a, b))
-                if key in excluded:
-                    continue
-                if c.penetration_depth > deepest.get(key, -1.0):
-                    deepest[key] = float(c.penetration_depth)
+            c = result.contacts[0]
+            sa, sb = side(c.o1), side(c.o2)
+            if sa is None or sb is None or sa[0] == sb[0]:
+                return False
+            a, b = sa[0], sb[0]
+            key = frozenset((a, b))
+            if not (a in new_refs or b in new_refs) or key in excluded:
+                return False
+            d = cm._depth(sa[1], sa[2], sb[1], sb[2])
+            if d is not None and d > deepest.get(key, -1.0):
+                deepest[key] = d
         return False
 
     small = fcl.DynamicAABBTreeCollisionManager()
@@ -617,9 +758,13 @@ def new_module_contacts(before: Design, after: Design, module_id: str, meshes: "
         if cm._objects:
             cm._manager.collide(small, None, callback)
         small.collide(None, callback)
-        if cm._floor is not None:
-            for o in objs:
-                callback(o, cm._floor, None)
+    if cm.floor_z is not None:  # the exact depth below the floor: each shape's lowest point
+        floor = ObstacleRef(FLOOR)
+        for ref, _, W, low in shapes_new:
+            d = cm.floor_z - low(W)
+            key = frozenset((ref, floor))
+            if d > 0.0 and d > deepest.get(key, -1.0):
+                deepest[key] = d
     out = []
     for key, d in deepest.items():
         if d <= tol.contact:

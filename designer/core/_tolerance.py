@@ -16,7 +16,7 @@ class Tolerance:
         closure: residual (norm of the 6-vector [angle rad, distance m]) that a
             numerically solved loop closure must reach to count as closed.
         contact: metres; two links interpenetrating by at most this much
-            touch, they do not collide (docked faces rest at 0; fcl's
+            touch, they do not collide (docked faces rest at 0; coal's
             penetration depth on touching boxes is 0 to about 1e-9).
     """
 
