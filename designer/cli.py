@@ -217,7 +217,8 @@ def cmd_export_urdf(a) -> int:
 def cmd_export_mjcf(a) -> int:
     from .core._mjcf import export_mjcf
 
-    _d, res = _export_with_meshes(a, lambda d, **mesh: (export_mjcf(d, **mesh), {}))
+    library = _meshes(a.catalog)
+    _d, res = _export_with_meshes(a, lambda d, **mesh: (export_mjcf(d, meshes=library, **mesh), {}))
     for cut in res.cut_connections:
         print(f"note: {cut.describe().replace('; cut', '; kept as a weld equality')}", file=sys.stderr)
     for note in res.notes:

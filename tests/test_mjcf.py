@@ -415,3 +415,123 @@ def test_cli_export_mjcf_copies_meshes(tmp_path, capsys):
                  "--mesh-dir", str(ROOT / "static_meshes")]) == 0
     assert not (tmp_path / "meshes").exists()
     assert mujoco.MjModel.from_xml_path(str(out2)).nmesh == 2
+
+
+# ------------------------------------------- contacts as the designer's (issue 18)
+def geom_owner(m, g: int) -> str:
+    from .oracles import body_name
+
+    return body_name(m, g)
+
+
+def test_a_module_against_the_next_across_a_connector_collides_in_mujoco(mesh_dir):
+    """fig4_two_chain at a pose where m1's end prism (L2) is inside m2's base
+    (L3), one connector and m2's wrist apart: MuJoCo's default filterparent
+    dropped the contact (L3's parent is welded to L2)."""
+    from designer.core._collision import collisions
+
+    d = core.load(ROOT / "examples/fig4_two_chain.json")
+    q = np.array([-0.5362, 0.7367, 1.3266, 2.7147, -1.2097, 1.4389])
+    (c,) = collisions(d, q)
+    assert c.describe(d) == "m1.end (L2) and m2.base (L3), 6.2 mm deep"
+    _, m, data = load_mjcf(d, mesh_dir)
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT
+    set_q(m, data, model_of(d).axis_names, q)
+    mujoco.mj_forward(m, data)
+    found = {frozenset((geom_owner(m, k.geom1), geom_owner(m, k.geom2))): -k.dist for k in data.contact[:data.ncon]}
+    assert found.keys() == {frozenset(("L2", "L3"))}
+    assert found[frozenset(("L2", "L3"))] == pytest.approx(c.depth_m, abs=0.2e-3)
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_mujoco_is_given_exactly_the_pairs_the_designer_exempts(path, mesh_dir):
+    """The <exclude>s are the collision model's excluded pairs (internal
+    joints and the types' collision_exclusions: IMPROV's) and the welded
+    faces of loops; every collision geom, the floor and the obstacles
+    collide with each other (contype = conaffinity = 1); filterparent off."""
+    from designer.core._collision import collision_model_of
+
+    from .oracles import with_surroundings
+
+    d = with_surroundings(core.load(path))
+    model = model_of(d)
+    ex, m, _ = load_mjcf(d, mesh_dir)
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_FILTERPARENT
+    got = {frozenset((m.body(int(s >> 16)).name, m.body(int(s & 0xFFFF)).name)) for s in m.exclude_signature}
+    want = {frozenset((model.labels[a], model.labels[b])) for a, b in collision_model_of(d).excluded}
+    want |= {frozenset((c.link_a, c.link_b)) for c in ex.cut_connections}
+    assert got == want and m.nexclude == len(want)
+    collide = [g for g in range(m.ngeom) if not m.geom(g).name.endswith("_visual")]
+    assert all(m.geom_contype[g] == 1 and m.geom_conaffinity[g] == 1 for g in collide)
+    assert {m.geom(g).name for g in collide if m.geom_bodyid[g] == 0} == (
+        {"floor"} | {f"obstacle_{o.name}" for o in d.env.obstacles})
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_mujoco_finds_the_contacts_designer_check_reports_at_random_poses(path, mesh_dir):
+    """Every example with surroundings (a floor under its root and four
+    obstacles, one of each kind, within reach and clear of the links that
+    cannot move: tests/oracles.py) at 60 random poses: the link pairs
+    MuJoCo's mj_forward finds deeper than 2 mm on the export are the pairs
+    designer check reports deeper than 2 mm, and the other way round.
+
+    The two engines' depths of one pair differ by up to about 0.1 mm, so a
+    pair that either puts within 0.3 mm of the 2 mm threshold (1.7 to 2.3
+    mm) is not compared: it may fall on either side in either engine. The
+    depths of the pairs both find agree within 0.3 mm."""
+    from designer._cli_physics import check_report  # what designer check prints
+
+    from .oracles import BAND, THRESHOLD, mujoco_pairs, near_threshold, random_poses, with_surroundings
+
+    d = with_surroundings(core.load(path))
+    model = model_of(d)
+    _, m, data = load_mjcf(d, mesh_dir)
+    rng = np.random.default_rng(18)
+    compared = 0
+    for q in random_poses(d, 60, rng):
+        report = check_report(d, q)
+        ours = {frozenset(x["label"] if "label" in x else x["obstacle"] for x in (c["a"], c["b"])): c["depth_mm"] / 1000
+                for c in report["collisions"]}
+        set_q(m, data, model.axis_names, q)
+        mujoco.mj_forward(m, data)
+        theirs = mujoco_pairs(m, data, 0.0)
+        for key in set(ours) | set(theirs):
+            a, b = ours.get(key, 0.0), theirs.get(key, 0.0)
+            if near_threshold(a, b):
+                continue
+            assert (a > THRESHOLD) == (b > THRESHOLD), (sorted(key), a, b, q.tolist())
+            if a > THRESHOLD:
+                assert abs(a - b) < BAND, (sorted(key), a, b)
+                compared += 1
+    assert compared >= 60  # the poses did make contacts to compare
+
+
+def test_a_fixed_link_inside_an_obstacle_is_named_since_mujoco_never_collides_it(tmp_path, mesh_dir, capsys):
+    """A rod through the root's base prism: designer check reports it (40.0
+    mm, the exact depth), but L1 is welded to the world like the rod, and
+    MuJoCo never collides two bodies of one weld group. The export says so
+    in a comment and a note, and export-mjcf prints the note."""
+    import json
+
+    from designer.core._environment import Obstacle
+
+    from .oracles import mujoco_pairs
+    from .test_collision import ROD_THROUGH_L1
+
+    rod = Obstacle.model_validate(ROD_THROUGH_L1)
+    d = core.load(ROOT / "examples/fig4_two_chain.json").set_floor("auto").add_obstacle(rod)
+    src = tmp_path / "rod.json"
+    src.write_text(core.dumps(core.design_document(d)))
+    assert main(["check", str(src)]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert [(c["a"]["label"], c["b"], c["depth_mm"]) for c in report["collisions"]] == [("L1", {"obstacle": "rod"}, 40.0)]
+    ex, m, data = load_mjcf(d, mesh_dir)
+    mujoco.mj_forward(m, data)
+    assert mujoco_pairs(m, data, 1e-4) == {}  # MuJoCo: nothing (m2's base rests on the floor, 0 deep)
+    want = "m1.base (L1) and obstacle 'rod', 40.0 mm deep: MuJoCo never collides a link fixed to the world"
+    assert any(n.startswith(want) and "cannot show that the design is infeasible" in n for n in ex.notes)
+    assert "<!-- WARNING: " + want in ex.xml
+    assert main(["export-mjcf", str(src), "-o", str(tmp_path / "rod.xml")]) == 0
+    assert "note: " + want in capsys.readouterr().err
+    # Without the rod nothing is said.
+    assert not any("never collides" in n for n in export_mjcf(d.remove_obstacle("rod")).notes)

@@ -24,9 +24,18 @@ The mapping (docs/physics.md, "MuJoCo export"):
   collision shapes of the type (box, sphere, cylinder, capsule; ``"mesh"``
   is the mesh geom, whose collisions MuJoCo takes on the convex hull, as
   the designer's checks do), group 3;
-- ``<contact><exclude>`` for the two links of every internal joint (the
-  designer's collision rule) and for the two links of every weld below
-  (docked face to face: the designer counts them as touching);
+- contacts as the designer checks them: ``filterparent`` is off (MuJoCo's
+  default drops a body's contacts with its parent's weld group, e.g. one
+  module's end prism against the next module's base across a connector),
+  every collision geom is ``contype=conaffinity=1``, and the pairs the
+  designer never checks are ``<contact><exclude>``: the two links of every
+  internal joint, a type's ``collision_exclusions``
+  (``_collision.excluded_pairs``), and the two links of every weld below
+  (docked face to face: the designer counts them as touching). MuJoCo never
+  collides two bodies welded together (no joint between them) nor a body
+  fixed to the world with the world's geoms (floor, obstacles); such pairs
+  do not move against each other, and the export says (a comment and a
+  note) when one of them interpenetrates, since a simulation cannot show it;
 - every connection the tree cuts to close a loop (a chord) is a ``<weld>``
   equality between its two links' bodies with ``relpose`` the docking
   transform (body2's pose in body1's frame), so a simulation keeps the loop
@@ -47,7 +56,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from . import _se3
-from ._design import Design, JointRef, LinkRef
+from ._design import Design, JointRef
 from ._errors import DesignerError
 from ._kinematics import model_of
 from ._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
@@ -61,6 +70,9 @@ PITCH_TOL = 1e-9
 # (1e-15): a massless link that moves gets this much instead (and a note).
 PLACEHOLDER_MASS = 1e-12  # kg
 PLACEHOLDER_INERTIA = 1e-12  # kg m^2
+# Every collision geom (links, floor, obstacles) collides with every other;
+# MuJoCo's default, written out so that nothing about contacts is implicit.
+COLLIDES = 'contype="1" conaffinity="1"'
 
 
 class MjcfExportError(DesignerError):
@@ -148,21 +160,55 @@ def environment_geoms(design: Design, notes: list[str] | None = None, assets: di
         z = env.floor.z if env.floor.z != "auto" else floor_height(design)
         if z is not None:
             out.append(f'    <geom name="floor" type="plane" size="0 0 0.05" pos="0 0 {_num(float(z))}" '
-                       'rgba="0.8 0.8 0.8 1"/>')
+                       f'{COLLIDES} rgba="0.8 0.8 0.8 1"/>')
     for ob in env.obstacles:
         name = quoteattr("obstacle_" + ob.name)
         if ob.shape.type == "mesh":
             asset = _asset_name(ob.shape.file, assets if assets is not None else {})
-            out.append(f'    <geom name={name} type="mesh" mesh="{asset}"{_pose_attrs(ob.matrix)} rgba="0.9 0.5 0.2 0.4"/>')
+            out.append(f'    <geom name={name} type="mesh" mesh="{asset}"{_pose_attrs(ob.matrix)} {COLLIDES} '
+                       'rgba="0.9 0.5 0.2 0.4"/>')
             continue
         kind, size = _shape_geom(ob.shape)
         out.append(f'    <geom name={name} type="{kind}" size="{_vec(size)}"'
-                   f'{_pose_attrs(ob.matrix)} rgba="0.9 0.5 0.2 0.4"/>')
+                   f'{_pose_attrs(ob.matrix)} {COLLIDES} rgba="0.9 0.5 0.2 0.4"/>')
     if out and notes is not None:
         notes.append(f"the environment is exported as static world geoms ({len(out)}: "
                      + ", ".join((["floor plane"] if env.floor is not None else []) + [o.name for o in env.obstacles])
                      + ")")
     return out
+
+
+def rigid_contacts(design: Design, meshes=None) -> list:
+    """The designer's contacts (``_collision.Contact``) that MuJoCo can never
+    report in the export: between links welded together (no joint between
+    them in the body tree) and between a link fixed to the world and the
+    floor or an obstacle. Such a pair never moves against itself, so its
+    contact is the same at every pose. Without any, a simulation of the
+    export collides wherever the designer finds a collision."""
+    from ._collision import collision_model_of, weld_groups
+
+    model = model_of(design)
+    if not model.n_links:
+        return []
+    cm = collision_model_of(design, meshes)
+    group = weld_groups(model)
+    index = model.index
+
+    def weld(ref) -> int:
+        return int(group[index[ref]]) if ref in index else -1  # the floor and obstacles: the world's
+
+    return [c for c in cm.contacts(model.fk(design.q_vector())) if weld(c.a) == weld(c.b)]
+
+
+def rigid_contacts_note(design: Design, contacts) -> str:
+    """What the export says about ``rigid_contacts``."""
+    named = "; ".join(c.describe(design) for c in contacts[:5])
+    if len(contacts) > 5:
+        named += f"; and {len(contacts) - 5} more"
+    one = len(contacts) == 1
+    return (f"{named}: MuJoCo never collides a link fixed to the world with the floor or an obstacle, nor two "
+            f"links welded together (no joint between them), so it never reports {'this contact' if one else 'these contacts'}"
+            f" (at any pose) and a simulation of this model cannot show that the design is infeasible")
 
 
 def export_mjcf(
@@ -173,13 +219,16 @@ def export_mjcf(
     robot_name: str = "modular_design",
     gravity: float = STANDARD_GRAVITY,
     actuators: bool = True,
+    meshes=None,
 ) -> MjcfExport:
     """The design as an MJCF model for MuJoCo (the module docstring gives the mapping).
 
     Mesh files are named ``<mesh_dir>/<file>`` (relative to the XML's folder
     when MuJoCo loads it from a file), or as ``mesh_filename(name)`` decides
     (the CLI copies them beside the XML). ``actuators=False`` leaves out the
-    motors. Raises MjcfExportError for a screw joint with pitch.
+    motors. ``meshes`` (a MeshLibrary, default the designer's) is where the
+    collision check of the pairs MuJoCo cannot collide reads mesh shapes.
+    Raises MjcfExportError for a screw joint with pitch.
     """
     model = model_of(design)
     layout = design.layout
@@ -253,19 +302,19 @@ def export_mjcf(
         col = spec.collision
         if col == "mesh" and spec.mesh:
             lines.append(f'{inner}<geom name="{label}_collision" type="mesh" mesh="{_asset_name(spec.mesh, assets)}" '
-                         f'group="3" rgba="{rgba} 0.3"/>')
+                         f'{COLLIDES} group="3" rgba="{rgba} 0.3"/>')
         elif col is not None and col != "mesh":
             from ._shapes import MeshShape
 
             for n, shape in enumerate(col):
                 if isinstance(shape, MeshShape):  # MuJoCo takes a mesh geom's convex hull, as our checks do
                     lines.append(f'{inner}<geom name="{label}_collision{n + 1}" type="mesh" '
-                                 f'mesh="{_asset_name(shape.file, assets)}"{_pose_attrs(shape.matrix)} group="3" '
-                                 f'rgba="{rgba} 0.3"/>')
+                                 f'mesh="{_asset_name(shape.file, assets)}"{_pose_attrs(shape.matrix)} {COLLIDES} '
+                                 f'group="3" rgba="{rgba} 0.3"/>')
                     continue
                 kind, size = _shape_geom(shape)
                 lines.append(f'{inner}<geom name="{label}_collision{n + 1}" type="{kind}" size="{_vec(size)}"'
-                             f'{_pose_attrs(shape.matrix)} group="3" rgba="{rgba} 0.3"/>')
+                             f'{_pose_attrs(shape.matrix)} {COLLIDES} group="3" rgba="{rgba} 0.3"/>')
         if spec.end_effector:
             lines.append(f'{inner}<site name="{label}_tool" size="0.004" rgba="1 0 0 1"/>')
         return lines
@@ -283,14 +332,11 @@ def export_mjcf(
         stack.append((i, depth, True))
         stack.extend((c, depth + 1, False) for c in reversed(children[i]))
 
-    excludes = []
-    index = model.index
-    for m in design.modules:
-        t = design.catalog[m.type]
-        for j in t.joints:
-            a = model.labels[index[LinkRef(m.id, t.link_index(j.parent))]]
-            b = model.labels[index[LinkRef(m.id, t.link_index(j.child))]]
-            excludes.append(f'    <exclude body1="{a}" body2="{b}"/>')
+    from ._collision import excluded_pairs
+
+    # The pairs the designer never checks (internal joints, the types' own rules), parent first.
+    excludes = [f'    <exclude body1="{model.labels[a]}" body2="{model.labels[b]}"/>'
+                for a, b in sorted(excluded_pairs(design, model))]
 
     cuts: list[CutConnection] = []
     welds = []
@@ -317,12 +363,27 @@ def export_mjcf(
         notes.append("joint velocity limits are not represented (MuJoCo joints have none)")
     env_xml = environment_geoms(design, notes, assets)  # before the assets are written: it may add meshes
 
+    rigid = rigid_contacts(design, meshes)
+    rigid_note = rigid_contacts_note(design, rigid) if rigid else None
+    if rigid_note:
+        notes.append(rigid_note)
+
     out = ['<?xml version="1.0"?>',
            _comment(f"Exported by Modular Designer: {model.n_links} bodies, {model.n_axes} joints, "
                     f"{len(cuts)} loop welds."),
            f"<mujoco model={quoteattr(robot_name)}>",
            '  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>',
-           f'  <option gravity="0 0 {_num(-gravity)}"/>']
+           "  " + _comment("Contacts: MuJoCo collides exactly the link pairs the designer checks. filterparent is off "
+                    "(by default MuJoCo drops a body's contacts with its parent's weld group, such as a module "
+                    "against the next one across a connector); the pairs the designer never checks are the "
+                    "<exclude>s below. MuJoCo never collides two bodies welded together (no joint between them) "
+                    "nor a body fixed to the world with the floor and obstacles: those pairs never move against "
+                    "each other."),
+           f'  <option gravity="0 0 {_num(-gravity)}">',
+           '    <flag filterparent="disable"/>',
+           "  </option>"]
+    if rigid_note:
+        out.insert(5, "  " + _comment("WARNING: " + rigid_note))
     if assets:
         out.append("  <asset>")
         for mesh, name in assets.items():
