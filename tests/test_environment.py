@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from designer.core import (
+    Design,
     EditError,
     FileFormatError,
+    LinkRef,
     aim_document,
     dumps,
     load,
@@ -227,3 +229,93 @@ def test_a_mesh_obstacle_travels_to_mujoco_and_urdf_with_its_file(tmp_path):
     env = yourdfpy.URDF.load(str(tmp_path / "ur" / "environment.urdf"))
     assert "obstacle_fixture" in env.link_map and (tmp_path / "ur" / "meshes" / "platform.stl").is_file()
     assert np.allclose(env.get_transform("obstacle_fixture", "world")[:3, 3], (0.3, 0.0, 0.05))
+
+
+def lowest_point(d, link_label: str, q) -> float:
+    """The lowest world z of a RobMAT link's collision shapes at q, from
+    their corners and rims (independent of the collision model): a box's
+    8 corners, a cylinder's two rims sampled every 0.1 degree."""
+    from designer.core._shapes import BoxShape, CylinderShape
+
+    model = model_of(d)
+    i = model.labels.index(link_label)
+    ref = model.links[i]
+    T_link = model.fk(np.asarray(q, dtype=float))[i]
+    zs = []
+    for s in d.type_of(ref.module).links[ref.index].collision:
+        T = T_link @ s.matrix
+        if isinstance(s, BoxShape):
+            h = np.array(s.size) / 2
+            pts = np.array([[x, y, z] for x in (-h[0], h[0]) for y in (-h[1], h[1]) for z in (-h[2], h[2])])
+        elif isinstance(s, CylinderShape):
+            t = np.linspace(0, 2 * np.pi, 3600, endpoint=False)
+            rim = np.column_stack([s.radius * np.cos(t), s.radius * np.sin(t), np.zeros_like(t)])
+            pts = np.concatenate([rim + [0, 0, s.length / 2], rim - [0, 0, s.length / 2]])
+        else:
+            continue
+        zs.append(float((pts @ T[:3, :3].T + T[:3, 3])[:, 2].min()))
+    return min(zs)
+
+
+def test_the_root_module_s_moving_link_is_measured_to_the_floor_and_only_resting_links_are_exempt():
+    """A lone RobMAT module on its floor: the base prism rests on it by
+    construction (fixed to the world, its bottom face on the plane), the end
+    prism is moved by the wrist. Its clearance to the floor is the end
+    prism's height above it (was: no pair at all, every link of the root
+    module being exempt), and driven in it is a contact."""
+    d = Design().place("robmat").set_floor("auto")
+    cm = collision_model_of(d)
+    model = model_of(d)
+    assert cm.floor_z == pytest.approx(-0.025)
+    for a in (-0.8, -0.6, -0.2, 0.0, 0.7):
+        q = np.array([0.3, a, 0.5])
+        clearance, pair = cm.min_clearance(model.fk(q))
+        assert pair == (LinkRef("m1", 1), ObstacleRef("floor"))
+        assert clearance == pytest.approx(lowest_point(d, "L2", q) - cm.floor_z, abs=1e-6)
+    q = np.array([0.3, -1.2, 0.5])
+    (c,) = collisions(d, q)
+    assert (c.a, c.b) == (LinkRef("m1", 1), ObstacleRef("floor"))
+    assert c.depth_m == pytest.approx(cm.floor_z - lowest_point(d, "L2", q), abs=1e-6)
+    assert cm.min_clearance(model.fk(q)) == (0.0, (LinkRef("m1", 1), ObstacleRef("floor")))
+    assert cm.resting == {model.labels.index("L1")}
+
+
+def test_links_rest_on_the_floor_only_when_fixed_and_on_its_plane():
+    from designer.examples import fig5_platforms
+
+    # A platform root: the plate, and the base prisms docked to its sides (their bottom faces on the
+    # plate's plane), rest; the end prisms do not, nor anything docked above or below.
+    d = fig5_platforms().set_floor("auto")
+    model, cm = model_of(d), collision_model_of(d)
+    resting = {model.labels[i] for i in cm.resting}
+    for i, ref in enumerate(model.links):
+        fixed = not any((model.qidx[j] >= 0).any() for j in path_to_root(model, i))
+        on_plane = abs(lowest_point_any(d, i) - cm.floor_z) <= 1e-4
+        assert (model.labels[i] in resting) == (fixed and on_plane), (model.labels[i], fixed, on_plane)
+    assert "L1" in resting and len(resting) >= 3
+    # A floor 5 mm under the root: nothing rests, and the base prism's clearance is those 5 mm.
+    d = Design().place("robmat").set_floor(-0.03)
+    cm = collision_model_of(d)
+    assert cm.resting == frozenset()
+    q = np.array([0.0, 1.2, 0.0])  # the end prism up and away
+    assert cm.min_clearance(model_of(d).fk(q)) == (pytest.approx(0.005), (LinkRef("m1", 0), ObstacleRef("floor")))
+
+
+def path_to_root(model, i: int) -> list[int]:
+    out = []
+    while i >= 0:
+        out.append(i)
+        i = int(model.parent[i])
+    return out
+
+
+def lowest_point_any(d, i: int) -> float:
+    """The lowest world z of link i's mesh at the design's pose (the built-in
+    meshes' bottoms are their collision shapes' bottoms)."""
+    from designer.core._meshes import default_mesh_library
+
+    model = model_of(d)
+    ref = model.links[i]
+    P = model.fk(d.q_vector())[i]
+    v = default_mesh_library().load(d.type_of(ref.module).links[ref.index].mesh).vertices.astype(float)
+    return float((v @ P[:3, :3].T + P[:3, 3])[:, 2].min())

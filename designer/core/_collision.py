@@ -371,7 +371,7 @@ class CollisionModel:
         # Per object: its rigid group (the environment is the world's, -1).
         self._group = np.concatenate([weld_groups(model), np.full(len(self.bodies) - self.n_links, -1)])[self._obj_body]
         self._rigid_depth: dict[tuple[int, int], float | None] = {}
-        self._root_links = frozenset(i for i, ref in enumerate(model.links) if ref.module in design.root_poses)
+        self.resting = self._resting_links(model, design)
         index = model.index
         docked: set[tuple[int, int]] = set()
         for c in design.connections:
@@ -387,6 +387,23 @@ class CollisionModel:
         if objects:
             self._manager.registerObjects(objects)
             self._manager.setup()
+
+    def _resting_links(self, model, design: Design) -> frozenset[int]:
+        """The links that rest on the floor by construction: fixed to the
+        world (no joint moves them) with their lowest point within
+        ``tol.contact`` of the floor plane (a root module's base prism, a
+        platform's plate, a module docked to its side). A root module's
+        links that a joint moves are not among them."""
+        if self.floor_z is None:
+            return frozenset()
+        fixed = weld_groups(model) < 0
+        P = model.fk(design.q_vector())  # the fixed links sit where every pose puts them
+        lowest: dict[int, float] = {}
+        for k in range(self._n_link_objects):
+            i = int(self._obj_link[k])
+            if fixed[i]:
+                lowest[i] = min(lowest.get(i, np.inf), self._lowest[k](P[i] @ self._local[k]))
+        return frozenset(i for i, z in lowest.items() if abs(z - self.floor_z) <= tol.contact)
 
     # ------------------------------------------------------------ poses
     def _set_poses(self, poses: np.ndarray) -> None:
@@ -584,8 +601,10 @@ class CollisionModel:
 
     def min_clearance(self, poses: np.ndarray) -> tuple[float | None, tuple[LinkRef, LinkRef] | None]:
         """The smallest distance (m) between checked links that are neither
-        excluded nor docked to each other (0 if some interpenetrate), and
-        which pair; (None, None) when there is no such pair."""
+        excluded nor docked to each other, and from them to the floor and
+        obstacles, except the floor's from the links that rest on it
+        (``resting``); 0 if some interpenetrate. With which pair; (None,
+        None) when there is no such pair."""
         if not self._objects:
             return None, None
         fcl = self._fcl
@@ -610,8 +629,8 @@ class CollisionModel:
             if self.floor_z is not None:  # fcl cannot measure to a half space: each shape's lowest point
                 for k in range(self._n_link_objects):
                     i = int(self._obj_link[k])
-                    if i in self._root_links:
-                        continue  # the root module stands on the floor
+                    if i in self.resting:
+                        continue  # it stands on the floor: touching by construction, not a clearance
                     d = max(self._lowest[k](self._world[k]) - self.floor_z, 0.0)
                     if d < best[0]:
                         best[0], best[1] = d, (i, self._floor_body)

@@ -19,7 +19,8 @@ file's convex hull: ``{"type": "mesh", "file": "fixture.stl"}``, a file
 inside the designer's trusted mesh folders, checked when the design is
 opened, like a module type's meshes) with a pose in the world. Every physical check treats them like links: a link that
 reaches into the floor or an obstacle deeper than ``tol.contact`` collides
-(a root module resting on the floor touches it, within that tolerance).
+(a root module resting on the floor touches it, within that tolerance; only
+the links no joint moves rest on it, ``CollisionModel.resting``).
 """
 
 from __future__ import annotations
