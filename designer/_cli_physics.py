@@ -11,6 +11,12 @@ Prints one JSON object (other programs read it)::
 
 Feasible: no collisions (links, floor, obstacles) and every load ratio at
 most 1. Exit status 0 when feasible, 1 when not, 2 on bad input.
+
+``--random`` checks a random pose instead (every axis uniform within its
+limits, the axes on loops through joints held), collision-free unless
+``--allow-collisions``: draws at which links interpenetrate are refused, and
+the object says how many it took (``"random": {"draws": 3, ...}``); after
+``--max-draws`` (500) it gives up with a message and status 2.
 """
 
 from __future__ import annotations
@@ -56,7 +62,17 @@ def cmd_check(a) -> int:
     d = _load(a.file, a.catalog)
     if a.q:
         d = _with_q(d, a.q)
-    report = check_report(d, meshes=_meshes(a.catalog))
+    meshes = _meshes(a.catalog)
+    drawn = None
+    if a.random:
+        from .core._workspace import random_pose
+
+        drawn = random_pose(d, a.seed, collision_free=not a.allow_collisions, max_draws=a.max_draws, meshes=meshes)
+        d = drawn.design
+    report = check_report(d, meshes=meshes)
+    if drawn is not None:
+        report["random"] = {"seed": a.seed, "draws": drawn.draws, "collision_free": drawn.collision_free,
+                            "held_axes": list(drawn.held)}
     text = json.dumps(report, indent=2, allow_nan=False)
     assert not any(isinstance(v, float) and not math.isfinite(v) for v in report["gravity_torques"].values())
     sys.stdout.write(text + "\n")
@@ -64,7 +80,16 @@ def cmd_check(a) -> int:
 
 
 def register(add) -> None:
+    from .cli import _positive_int
+
     sp = add("check", cmd_check, "physical feasibility at a pose: collisions (links, floor, obstacles), clearance, "
                                  "gravity torques and load ratios, mass; exit 0 feasible, 1 not, 2 bad input")
     sp.add_argument("--q", metavar="VALUES.json", help="JSON object mapping joint-axis names (J3_q2) to radians "
                                                       "(as for designer fk; default: the file's own values)")
+    sp.add_argument("--random", action="store_true",
+                    help="check a random pose within the limits (the axes on loops held at their values), "
+                         "collision-free: draws at which links interpenetrate are refused; says how many it took")
+    sp.add_argument("--seed", type=int, default=None, help="seed of --random (default: a fresh one each run)")
+    sp.add_argument("--allow-collisions", action="store_true", help="with --random: keep the first draw, colliding or not")
+    sp.add_argument("--max-draws", type=_positive_int, default=500, metavar="N",
+                    help="with --random: give up after N draws (default 500)")

@@ -7,8 +7,8 @@
     designer fk FILE [--q VALUES.json]
     designer export-urdf FILE -o OUT.urdf
     designer export-mjcf FILE -o OUT.xml
-    designer check FILE [--q VALUES.json]
-    designer workspace FILE --samples N [--tool LINK] [-o cloud.ply]
+    designer check FILE [--q VALUES.json | --random [--seed S]]
+    designer workspace FILE --samples N [--tool LINK] [-o cloud.ply] [--allow-collisions]
     designer serve [--host H] [--port P] [--design FILE] [--autosave PATH] [--token T] [--allow-origin O]
                    [--explore-workers N | --scheduler ADDRESS]
 
@@ -251,7 +251,7 @@ def cmd_workspace(a) -> int:
         bar = tqdm(total=a.samples, unit="samples", file=sys.stderr)
         progress = lambda done, total: bar.update(done - bar.n)
     cm = None
-    if a.collision_free:
+    if not a.allow_collisions:  # collision-free by default (--collision-free, the old switch, says the same)
         from .core._collision import collision_model_of
 
         cm = collision_model_of(d, _meshes(a.catalog))
@@ -260,6 +260,9 @@ def cmd_workspace(a) -> int:
     if bar is not None:
         bar.close()
     summary = {"link": model.labels[link], **ws.summary()}
+    if cm is not None and not ws.n_points:
+        print(f"note: at every one of the {ws.n_samples} samples links interpenetrate (each other, the floor or an "
+              "obstacle): no collision-free pose was found; --allow-collisions keeps them", file=sys.stderr)
     if a.output:
         write_ply(ws.points, a.output)
         summary["ply"] = a.output
@@ -326,8 +329,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("-o", "--output", metavar="cloud.ply")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--progress", action="store_true", help="always show a progress bar")
-    sp.add_argument("--collision-free", action="store_true",
-                    help="drop samples at which links interpenetrate (reported as n_colliding)")
+    which = sp.add_mutually_exclusive_group()
+    which.add_argument("--collision-free", action="store_true",
+                       help="drop samples at which links interpenetrate, reported as n_colliding (the default)")
+    which.add_argument("--allow-collisions", action="store_true",
+                       help="keep the samples at which links interpenetrate (n_colliding: null)")
     sp = add("serve", cmd_serve, "start the web designer", file=False)
     sp.add_argument("--host", default="127.0.0.1",
                     help="address to listen on (default 127.0.0.1, this machine only; 0.0.0.0 for every address, "

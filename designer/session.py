@@ -43,6 +43,7 @@ from .core import (
     model_of,
 )
 from .core._edits import attach_checked, connect_checked
+from .core._workspace import RandomPose
 from .core._errors import FileFormatError
 from .core._meshes import MeshLibrary, default_mesh_library
 
@@ -294,20 +295,25 @@ class Session:
         return self.apply(lambda d: d.set_joint_values({n: 0.0 for n in d.layout.axis_names}), "reset pose",
                           kind="pose", coalesce=False)
 
-    def random_pose(self, rng: np.random.Generator | None = None) -> Design:
+    def random_pose(self, rng: np.random.Generator | None = None, *, collision_free: bool = True,
+                    max_draws: int | None = None) -> RandomPose:
+        """A random pose within the limits, the axes on loops through joints
+        held (core._workspace.random_pose). By default collision-free: draws
+        at which links interpenetrate are refused, and after ``max_draws``
+        (MAX_DRAWS) the edit is refused with NoFreePoseError. The result says
+        how many draws it took (``.describe()``: the page's message)."""
+        from .core._workspace import MAX_DRAWS, random_pose
+
         rng = rng or np.random.default_rng()
+        drawn: list[RandomPose] = []
 
         def edit(d: Design) -> Design:
-            lim = d.axis_limits()
-            q = rng.uniform(lim[:, 0], lim[:, 1]) if d.n_axes else np.zeros(0)
-            if any(not c.rigid for c in model_of(d).chords):
-                # Closed chains: drive only the axes off the loops.
-                loop_axes = {a for c in model_of(d).chords for a in c.axes}
-                free = [i for i in range(d.n_axes) if i not in loop_axes]
-                return d.set_joint_values({d.layout.axis_names[i]: float(q[i]) for i in free})
-            return d.with_q_vector(q)
+            drawn.append(random_pose(d, rng, collision_free=collision_free, max_draws=max_draws or MAX_DRAWS,
+                                     meshes=self.meshes))
+            return drawn[-1].design
 
-        return self.apply(edit, "random pose", kind="pose", coalesce=False)
+        self.apply(edit, "random pose", kind="pose", coalesce=False)
+        return drawn[-1]
 
     # ------------------------------------------------------ environment
     def set_floor(self, z) -> Design:

@@ -138,3 +138,39 @@ def test_core_imports_no_viser():
     for path in (ROOT / "designer" / "core").rglob("*.py"):
         text = path.read_text()
         assert "import viser" not in text and "from viser" not in text, path
+
+
+def test_check_at_a_random_pose_is_collision_free_and_says_how_many_draws(tmp_path, capsys):
+    from designer.core import design_document, dumps
+    from designer.core._environment import Obstacle
+
+    from .test_collision import ROD_THROUGH_L1
+
+    six = str(EX / "fig4_six_chain.json")
+    seen = []
+    for seed in range(6):
+        assert main(["check", six, "--random", "--seed", str(seed)]) in (0, 1)  # 1: a servo overloaded
+        report = json.loads(capsys.readouterr().out)
+        assert report["collisions"] == [] and report["random"]["collision_free"]
+        assert report["random"]["seed"] == seed and report["random"]["draws"] >= 1
+        seen.append(report["random"]["draws"])
+    assert max(seen) > 1
+    main(["check", six, "--random", "--seed", "0", "--allow-collisions"])
+    assert json.loads(capsys.readouterr().out)["random"]["draws"] == 1
+    # Every pose collides (a rod through the root's base prism): a message after the bound, status 2.
+    d = load(EX / "fig4_two_chain.json").set_floor("auto").add_obstacle(Obstacle.model_validate(ROD_THROUGH_L1))
+    src = tmp_path / "rod.json"
+    src.write_text(dumps(design_document(d)))
+    assert main(["check", str(src), "--random", "--max-draws", "30"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: no collision-free pose in 30 random draws") and "obstacle 'rod'" in err
+
+
+def test_workspace_samples_are_collision_free_by_default(capsys):
+    six = str(EX / "fig4_six_chain.json")
+    assert main(["workspace", six, "--samples", "300"]) == 0
+    free = json.loads(capsys.readouterr().out)
+    assert free["n_colliding"] > 0 and free["n_points"] + free["n_colliding"] == 300
+    assert main(["workspace", six, "--samples", "300", "--allow-collisions"]) == 0
+    every = json.loads(capsys.readouterr().out)
+    assert every["n_colliding"] is None and every["n_points"] == 300

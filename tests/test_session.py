@@ -114,3 +114,96 @@ def test_moves_of_other_axes_or_after_a_pause_are_separate_steps():
     assert np.isclose(s.design.q_vector()[3], 0.0) and np.isclose(s.design.q_vector()[0], 0.2)
     s.undo()
     assert np.allclose(s.design.q_vector(), 0.0)
+
+
+# ------------------------------------------------ random poses (issue 18)
+def six_chain():
+    from pathlib import Path
+
+    from designer.core import load
+
+    return load(Path(__file__).resolve().parents[1] / "examples" / "fig4_six_chain.json")
+
+
+def test_random_poses_are_collision_free_within_limits_and_say_how_many_draws():
+    """Random pose on the six-module chain: without the check about half the
+    draws interpenetrate (3 of 6 in the issue); every pose the session
+    installs is free, within the limits, and says after how many draws."""
+    from designer.core._collision import collisions
+
+    s = Session(six_chain())
+    lim = s.design.axis_limits()
+    rng = np.random.default_rng(6)
+    draws = []
+    for _ in range(12):
+        drawn = s.random_pose(rng)
+        d = s.design
+        assert collisions(d) == [], [c.describe(d) for c in collisions(d)]
+        q = d.q_vector()
+        assert np.all(q >= lim[:, 0]) and np.all(q <= lim[:, 1])
+        assert drawn.design == d and drawn.collision_free
+        assert drawn.describe() == f"random pose: collision-free at draw {drawn.draws}"
+        draws.append(drawn.draws)
+    assert max(draws) > 1  # some first draws did collide and were drawn again
+    # Asked for, collisions are allowed: the first draw is kept, colliding or not.
+    plain = [s.random_pose(rng, collision_free=False) for _ in range(12)]
+    assert all(p.draws == 1 and not p.collision_free for p in plain)
+    assert sum(bool(collisions(p.design)) for p in plain) >= 3
+    assert s.random_pose(rng, collision_free=False).describe() == "random pose (collisions allowed)"
+
+
+def test_a_random_pose_of_a_closed_chain_keeps_its_loop_closed():
+    from designer.core import model_of
+    from designer.core._collision import collisions
+    from designer.core._tolerance import tol
+
+    # A triangle of three wrists closed at a connector (its 9 axes on the loop), an arm off it.
+    d = Design().place("robmat").attach("robmat", 1, ("m1", 1)).attach("robmat", 1, ("m1", 4))
+    d = d.connect(("m2", 4), ("m3", 4)).set_joint_values({"J1_q1": 0.2}).attach("robmat", 1, ("m3", 5))
+    model = model_of(d)
+    loops = [c for c in model.chords if not c.rigid]
+    held = sorted({a for c in loops for a in c.axes})
+    s = Session(d)
+    for seed in range(4):
+        drawn = s.random_pose(np.random.default_rng(seed))
+        q = s.design.q_vector()
+        assert np.linalg.norm(model.closure_residual(model.fk(q), loops)) <= 10 * tol.closure
+        np.testing.assert_allclose(q[held], d.q_vector()[held], atol=1e-9)
+        assert set(drawn.held) == {model.axis_names[a] for a in held} and collisions(s.design) == []
+        assert not np.allclose(q, d.q_vector())
+
+
+def test_a_design_with_no_free_pose_gives_up_after_the_bound_and_changes_nothing():
+    """The root's base prism inside an obstacle: every pose collides. The
+    session refuses after max_draws with a message naming the contact."""
+    from designer.core._environment import Obstacle
+    from designer.core._workspace import MAX_DRAWS, NoFreePoseError
+
+    from .test_collision import ROD_THROUGH_L1
+
+    d = fig4_chain(1).set_floor("auto").add_obstacle(Obstacle.model_validate(ROD_THROUGH_L1))
+    s = Session(d)
+    with pytest.raises(NoFreePoseError) as e:
+        s.random_pose(np.random.default_rng(0), max_draws=40)
+    assert str(e.value).startswith("no collision-free pose in 40 random draws (every axis uniform within its "
+                                   "limits): at each, links interpenetrate each other, the floor or an obstacle "
+                                   "(m1.base (L1) and obstacle 'rod', 40.0 mm deep at every pose: no joint moves "
+                                   "one against the other). ")
+    assert s.design == d and not s.can_undo()
+    assert isinstance(e.value, EditError) and MAX_DRAWS == 500
+
+
+def test_random_pose_on_the_page_is_collision_free_and_says_after_how_many_draws():
+    from designer.core._collision import collisions
+    from designer.testing import DesignerHarness
+
+    with DesignerHarness(six_chain()) as h:
+        page = h.page()
+        for _ in range(3):
+            before = h.session.design
+            page.press("Random pose")
+            h.settle()
+            d = h.session.design
+            assert d != before and collisions(d) == []
+            assert page.messages()[-1].startswith("random pose: collision-free at draw ")
+            assert "random pose: collision-free at draw " in page.status()

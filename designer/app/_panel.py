@@ -260,7 +260,7 @@ class ClientPanel:
         on(self.remove_btn, self._ask_remove)
         on(self.clear_btn, lambda: self.select(None))
         on(self.reset_btn, lambda: self._run(app.session.reset_pose))
-        on(self.random_btn, lambda: self._run(app.session.random_pose))
+        on(self.random_btn, lambda: self._run(lambda: self.message(app.session.random_pose().describe())))
         on(self.dl_aim, lambda: self._download("design.aim.json", app.session.aim_json))
         on(self.dl_design, lambda: self._download("design.json", app.session.design_json))
         on(self.dl_urdf, lambda: self._download("design.urdf", app.session.urdf))

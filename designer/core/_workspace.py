@@ -28,21 +28,30 @@ at which links interpenetrate are dropped and counted in ``n_colliding``.
 
 The hull volume uses ``trimesh`` (which needs scipy for the convex hull);
 degenerate point sets (a point, a curve, a flat patch) have volume 0.
+
+``random_pose`` draws one pose the same way (loop axes held), refusing
+draws at which links interpenetrate until one is free, at most
+``MAX_DRAWS``: the page's Random pose and ``designer check --random``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
+from ._errors import EditError
 from ._jacobian import _check_link, _check_q, path_axes
 from ._kinematics import solve_closure
 from ._tolerance import tol
 
-__all__ = ["Workspace", "convex_hull_volume", "sample_workspace", "write_ply"]
+if TYPE_CHECKING:
+    from ._design import Design
+
+__all__ = ["NoFreePoseError", "RandomPose", "Workspace", "convex_hull_volume", "random_pose", "sample_workspace",
+           "write_ply"]
 
 
 @dataclass(frozen=True)
@@ -231,3 +240,101 @@ def write_ply(points: np.ndarray, path: str | Path, *, binary: bool = False) -> 
         else:
             np.savetxt(f, points, fmt="%.17g")
     return path
+
+
+# ------------------------------------------------------------ random poses
+MAX_DRAWS = 500  # random_pose gives up after this many draws
+
+
+class NoFreePoseError(EditError):
+    """No random draw was collision-free within the bound; the design is unchanged."""
+
+
+@dataclass(frozen=True)
+class RandomPose:
+    """A pose drawn by :func:`random_pose`: the design at it, and how it was found."""
+
+    design: "Design"
+    draws: int  # poses drawn until this one (1: the first was kept)
+    collision_free: bool  # whether draws at which links interpenetrate were refused
+    held: tuple[str, ...] = ()  # axes on loops through joints, kept at their values
+
+    def describe(self) -> str:
+        """``random pose: collision-free at draw 3``, for a status line."""
+        if not self.collision_free:
+            return "random pose (collisions allowed)"
+        return f"random pose: collision-free at draw {self.draws}" + (
+            f" (the {len(self.held)} axes on loops held)" if self.held else "")
+
+
+def random_pose(
+    design: "Design",
+    rng: np.random.Generator | int | None = None,
+    *,
+    collision_free: bool = True,
+    max_draws: int = MAX_DRAWS,
+    meshes=None,
+) -> RandomPose:
+    """A random pose of ``design``: every axis uniform within its limits,
+    except the axes on loops through joints, which keep their values (the
+    design's close its loops, so every draw is as closed as it is; the pose
+    is set as every edit sets one, ``Design.set_joint_values``).
+
+    With ``collision_free`` (the default) draws at which links interpenetrate
+    each other, the floor or an obstacle (deeper than ``tol.contact``) are
+    refused and another is drawn, at most ``max_draws`` in all; then
+    :class:`NoFreePoseError` says so, naming a contact of the last draw.
+    """
+    from ._collision import collision_model_of
+    from ._kinematics import model_of
+
+    assert max_draws >= 1, "max_draws must be at least 1"
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    model = model_of(design)
+    names = model.axis_names
+    held = _loop_axes(model)
+    free = np.setdiff1d(np.arange(model.n_axes), held)
+    lo, hi = model.limits[:, 0], model.limits[:, 1]
+    q0 = design.q_vector()
+    cm = collision_model_of(design, meshes) if collision_free else None
+    loops = held.size > 0
+
+    def posed(q: np.ndarray) -> "Design":
+        if loops:  # close_loops, as every edit does (the held axes close them already)
+            return design.set_joint_values({names[i]: float(q[i]) for i in free})
+        return design.with_q_vector(q)
+
+    draws, last = 0, None
+    while draws < max_draws:
+        m = min(64, max_draws - draws)
+        Q = np.broadcast_to(q0, (m, model.n_axes)).copy()
+        Q[:, free] = gen.uniform(lo[free], hi[free], size=(m, free.size))
+        P = model.fk(Q) if cm is not None and not loops else None
+        for k in range(m):
+            draws += 1
+            d = posed(Q[k])
+            if cm is None:
+                return RandomPose(d, draws, False, tuple(names[i] for i in held))
+            poses = P[k] if P is not None else model.fk(d.q_vector())
+            if not cm.any_contact(poses):
+                return RandomPose(d, draws, True, tuple(names[i] for i in held))
+            last = poses
+    from ._collision import weld_groups
+
+    found = cm.contacts(last)
+    group = weld_groups(model)
+
+    def weld(ref) -> int:  # the floor and obstacles are the world's, -1
+        return int(group[model.index[ref]]) if ref in model.index else -1
+
+    stuck = [c for c in found if weld(c.a) == weld(c.b)]  # no joint moves one against the other
+    if stuck:
+        example = f" ({stuck[0].describe(design)} at every pose: no joint moves one against the other)"
+    else:
+        example = f" (the last: {found[0].describe(design)})" if found else ""
+    loop_note = f", the {held.size} axes on loops held" if loops else ""
+    draws_text = f"{max_draws} random draws" if max_draws > 1 else "1 random draw"
+    raise NoFreePoseError(
+        f"no collision-free pose in {draws_text} (every axis uniform within its limits{loop_note}): at each, "
+        f"links interpenetrate each other, the floor or an obstacle{example}. Such poses are rare or there are "
+        "none: pose the design by hand, or draw with collisions allowed")
