@@ -18,6 +18,7 @@ Run from the repository root::
 
     python bench/bench_physics.py                 # sizes 8, 64, 256
     python bench/bench_physics.py --sizes 8,64
+    python bench/bench_physics.py --floor         # each design also on a floor under its root (as new designs are)
 
 Prints a table; asserts nothing.
 """
@@ -107,6 +108,7 @@ def bench(name: str, d: Design, rng: np.random.Generator) -> list[str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="8,64,256")
+    ap.add_argument("--floor", action="store_true", help="also time each design on a floor under its root")
     a = ap.parse_args()
     rng = np.random.default_rng(0)
     head = ["design", "links", "shapes", "compile [ms]", "root-axis move [ms]", "leaf-axis move [ms]",
@@ -114,7 +116,10 @@ def main() -> None:
     print("| " + " | ".join(head) + " |")
     print("|---" + "|---:" * (len(head) - 1) + "|")
     for n in (int(x) for x in a.sizes.split(",")):
-        for name, d in ((f"tree {n}", tree(n)), (f"chain {n}", chain(n))):
+        designs = [(f"tree {n}", tree(n)), (f"chain {n}", chain(n))]
+        if a.floor:
+            designs += [(f"{name} + floor", d.set_floor("auto")) for name, d in designs]
+        for name, d in designs:
             print("| " + " | ".join(bench(name, d, rng)) + " |", flush=True)
 
 

@@ -182,8 +182,73 @@ def _convex_hull(fcl, meshes: "MeshLibrary", name: str):
     return fcl.Convex(vertices, len(hull.faces), faces), coal.Convex(points, triangles)
 
 
-def _hull_lowest(vertices: np.ndarray):
-    return lambda T: float((vertices @ T[2, :3] + T[2, 3]).min())
+class _Lowest:
+    """The lowest world z of one shape at its world pose T (callable), and
+    what ``_lowest_points`` needs to compute it for many shapes at once: a
+    hull's vertices, or a primitive's support below its centre,
+    ``|R[2]| . half + round + disc * sqrt(1 - R[2, 2]^2)`` (a box's half
+    sizes; a sphere's radius as ``round``; a cylinder's half length along z
+    and its radius as ``disc``, the rim; a capsule's half length and radius)."""
+
+    __slots__ = ("vertices", "half", "round", "disc")
+
+    def __init__(self, shape=None, vertices: np.ndarray | None = None):
+        from ._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+
+        self.vertices = vertices
+        self.half, self.round, self.disc = np.zeros(3), 0.0, 0.0
+        if isinstance(shape, BoxShape):
+            self.half = np.asarray(shape.size, dtype=float) / 2
+        elif isinstance(shape, SphereShape):
+            self.round = float(shape.radius)
+        elif isinstance(shape, CylinderShape):
+            self.half, self.disc = np.array([0.0, 0.0, shape.length / 2]), float(shape.radius)
+        elif isinstance(shape, CapsuleShape):
+            self.half, self.round = np.array([0.0, 0.0, shape.length / 2]), float(shape.radius)
+        elif vertices is None:
+            raise TypeError(f"no lowest point for {shape!r}")
+
+    def __call__(self, T: np.ndarray) -> float:
+        if self.vertices is not None:
+            return float((self.vertices @ T[2, :3] + T[2, 3]).min())
+        r2 = T[2, :3]
+        return float(T[2, 3] - np.abs(r2) @ self.half - self.round
+                     - self.disc * np.sqrt(max(0.0, 1.0 - r2[2] * r2[2])))
+
+
+def _hull_lowest(vertices: np.ndarray) -> _Lowest:
+    return _Lowest(vertices=vertices)
+
+
+class _LowestPoints:
+    """The lowest world z of many shapes at once (``_Lowest`` each): numpy
+    over the primitives, one reduction over all hull vertices."""
+
+    def __init__(self, lowest: list[_Lowest]):
+        n = len(lowest)
+        self.half = np.array([l.half for l in lowest], dtype=float).reshape(n, 3)
+        self.round = np.array([l.round for l in lowest], dtype=float)
+        self.disc = np.array([l.disc for l in lowest], dtype=float)
+        self.hulls = np.array([k for k, l in enumerate(lowest) if l.vertices is not None], dtype=int)
+        verts = [lowest[k].vertices for k in self.hulls]
+        self.hull_vertices = np.concatenate(verts) if verts else np.zeros((0, 3))
+        self.hull_start = np.cumsum([0] + [len(v) for v in verts[:-1]]).astype(int)
+        self.hull_owner = np.repeat(np.arange(len(verts)), [len(v) for v in verts]).astype(int)
+
+    def __call__(self, world: np.ndarray, objects: np.ndarray) -> np.ndarray:
+        """(len(objects),) lowest z of the given shapes, ``world`` holding every shape's pose."""
+        r2 = world[objects, 2, :3]
+        z = (world[objects, 2, 3] - np.einsum("ij,ij->i", np.abs(r2), self.half[objects]) - self.round[objects]
+             - self.disc[objects] * np.sqrt(np.clip(1.0 - r2[:, 2] ** 2, 0.0, None)))
+        if self.hulls.size:
+            where = np.flatnonzero(np.isin(objects, self.hulls))
+            if where.size:
+                T = world[self.hulls][self.hull_owner]
+                vz = np.einsum("ij,ij->i", self.hull_vertices, T[:, 2, :3]) + T[:, 2, 3]
+                low = np.minimum.reduceat(vz, self.hull_start)
+                pos = np.searchsorted(self.hulls, objects[where])
+                z[where] = low[pos]
+        return z
 
 
 def link_shapes(design: Design, ref: LinkRef, fcl, meshes: "MeshLibrary") -> list[tuple] | None:
@@ -207,7 +272,7 @@ def link_shapes(design: Design, ref: LinkRef, fcl, meshes: "MeshLibrary") -> lis
             out.append((_convex_hull(fcl, meshes, s.file), s.matrix,
                         _hull_lowest(meshes.load(s.file).vertices.astype(float))))
         else:
-            out.append((_geometry(fcl, s), s.matrix, lambda T, s=s: _lowest_z(s, T)))
+            out.append((_geometry(fcl, s), s.matrix, _Lowest(s)))
     return out
 
 
@@ -336,6 +401,7 @@ class CollisionModel:
                 self._lowest.append(lowest)
         self.unchecked_types = tuple(sorted(unchecked))
         self._n_link_objects = len(objects)
+        self._lowest_points = _LowestPoints(self._lowest)  # the same, for many link objects at once
         self._obj_link = np.asarray(owner_link, dtype=int)
         self._local = np.asarray(local, dtype=float).reshape(-1, 4, 4)
         # The environment: static bodies after the links (body index n_links + k).
@@ -372,6 +438,8 @@ class CollisionModel:
         self._group = np.concatenate([weld_groups(model), np.full(len(self.bodies) - self.n_links, -1)])[self._obj_body]
         self._rigid_depth: dict[tuple[int, int], float | None] = {}
         self.resting = self._resting_links(model, design)
+        self._not_resting = np.array([k for k in range(self._n_link_objects) if int(self._obj_link[k]) not in self.resting],
+                                     dtype=int)  # the link objects whose clearance to the floor counts
         index = model.index
         docked: set[tuple[int, int]] = set()
         for c in design.connections:
@@ -470,15 +538,14 @@ class CollisionModel:
             return None
         return self.bodies[int(self._obj_body[k])]
 
-    def _floor_depths(self, objects) -> Iterable[tuple[int, float]]:
+    def _floor_depths(self, objects) -> list[tuple[int, float]]:
         """(link, depth below the floor) of the given link objects that reach below it."""
-        if self.floor_z is None:
-            return
-        z, world, lowest, link = self.floor_z, self._world, self._lowest, self._obj_link
-        for k in objects:
-            d = z - lowest[k](world[k])
-            if d > 0.0:
-                yield int(link[k]), d
+        objects = np.asarray(objects, dtype=int)
+        if self.floor_z is None or not objects.size:
+            return []
+        depth = self.floor_z - self._lowest_points(self._world, objects)
+        below = np.flatnonzero(depth > 0.0)
+        return [(int(self._obj_link[objects[k]]), float(depth[k])) for k in below]
 
     # ---------------------------------------------------------- queries
     def contacts(self, poses: np.ndarray) -> list[Contact]:
@@ -626,14 +693,14 @@ class CollisionModel:
         with self._lock:
             self._set_poses(poses)
             self._manager.distance(None, callback)
-            if self.floor_z is not None:  # fcl cannot measure to a half space: each shape's lowest point
-                for k in range(self._n_link_objects):
-                    i = int(self._obj_link[k])
-                    if i in self.resting:
-                        continue  # it stands on the floor: touching by construction, not a clearance
-                    d = max(self._lowest[k](self._world[k]) - self.floor_z, 0.0)
-                    if d < best[0]:
-                        best[0], best[1] = d, (i, self._floor_body)
+            # fcl cannot measure to a half space: each shape's lowest point. The resting links
+            # stand on the floor: touching by construction, not a clearance.
+            ks = self._not_resting
+            if self.floor_z is not None and ks.size:
+                gap = np.maximum(self._lowest_points(self._world, ks) - self.floor_z, 0.0)
+                k = int(np.argmin(gap))
+                if gap[k] < best[0]:
+                    best[0], best[1] = float(gap[k]), (int(self._obj_link[ks[k]]), self._floor_body)
         if best[1] is None:
             return None, None
         i, j = best[1]
