@@ -23,9 +23,10 @@ modules (``bench/bench_physics.py``).
 
 Depths: fcl's broadphase finds the candidate pairs and its boolean GJK test
 says whether they touch; the depth of a pair that does is coal's GJK/EPA
-(coal, the maintained fork of fcl, exact to about 1e-6 m on every primitive
-and convex hull, where python-fcl's default libccd EPA overestimates a
-cylinder's depth by up to 125%). A link below the floor is as deep as its
+(coal, the maintained fork of fcl: within a micrometre of MuJoCo's on every
+pair of primitives and hulls at random poses, 0.2 mm at worst for two round
+shapes sharing a centre and axis, where python-fcl's default libccd EPA was
+off by up to 72 mm). A link below the floor is as deep as its
 lowest point (box corners, sphere and capsule ends, cylinder rims, hull
 vertices), which is the exact depth into a half space. Nothing here computes
 a contact between two shapes itself.
