@@ -330,6 +330,10 @@ CLOSED_FORM = [
     (HULL_BOX, cyl(0.01, 0.5), [0, 0, 0, 0, Q90, 0], 0.035,
      "a rod through the plate's centre, along x: h + r = 25 + 10 mm"),
     (HULL_BOX, HULL_BOX, [0, 0, 0.04, 0, 0, 0], 0.010, "two plates stacked 40 mm apart: 50 - 40 mm"),
+    (cyl(0.02, 0.1), cyl(0.02, 0.1), [0, 0, 0, 0, 0, 0], 0.040,
+     "two equal cylinders, one inside the other: 2R (the worst case found: EPA gives 39.8 mm)"),
+    (cyl(0.02, 0.1), ball(0.01), [0, 0, 0, 0, 0, 0], 0.030,
+     "a ball at a cylinder's centre: R + r (EPA: 29.9 mm)"),
 ]
 
 
