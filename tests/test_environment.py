@@ -45,7 +45,7 @@ def test_the_six_chain_at_a_random_pose_reports_its_floor_contacts_by_link():
 
     d = load(ROOT / "examples" / "fig4_six_chain.json").set_floor("auto")
     lim = d.axis_limits()
-    q = np.random.default_rng(3).uniform(lim[:, 0], lim[:, 1])  # "Random pose" in the page
+    q = np.random.default_rng(3).uniform(lim[:, 0], lim[:, 1])  # a uniform draw, colliding (no random_pose)
     found = {c.a: c for c in collisions(d, q) if c.b == ObstacleRef("floor")}
     assert len(found) >= 3
     for c in found.values():

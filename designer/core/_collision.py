@@ -154,18 +154,48 @@ def link_dict(design: Design, ref: "LinkRef | ObstacleRef") -> dict:
 
 def _geometry(fcl, shape):
     """(fcl geometry, coal geometry) of a primitive shape."""
-    from ._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
+    return _fcl_geometry(fcl, shape), _coal_geometry(shape)
 
-    coal = _coal()
-    if isinstance(shape, BoxShape):
-        return fcl.Box(*shape.size), coal.Box(*shape.size)
-    if isinstance(shape, SphereShape):
-        return fcl.Sphere(shape.radius), coal.Sphere(shape.radius)
-    if isinstance(shape, CylinderShape):
-        return fcl.Cylinder(shape.radius, shape.length), coal.Cylinder(shape.radius, shape.length)
-    if isinstance(shape, CapsuleShape):
-        return fcl.Capsule(shape.radius, shape.length), coal.Capsule(shape.radius, shape.length)
+
+def _fcl_geometry(fcl, shape):
+    kind = shape.type
+    if kind == "box":
+        return fcl.Box(*shape.size)
+    if kind == "sphere":
+        return fcl.Sphere(shape.radius)
+    if kind == "cylinder":
+        return fcl.Cylinder(shape.radius, shape.length)
+    if kind == "capsule":
+        return fcl.Capsule(shape.radius, shape.length)
     raise TypeError(f"unknown collision shape {shape!r}")
+
+
+def _coal_geometry(shape):
+    coal = _coal()
+    kind = shape.type
+    if kind == "box":
+        return coal.Box(*shape.size)
+    if kind == "sphere":
+        return coal.Sphere(shape.radius)
+    if kind == "cylinder":
+        return coal.Cylinder(shape.radius, shape.length)
+    if kind == "capsule":
+        return coal.Capsule(shape.radius, shape.length)
+    raise TypeError(f"unknown collision shape {shape!r}")
+
+
+# A type's primitive shapes are shared by every link of that type: what does not
+# depend on the link (its pose in the link, its lowest point, its coal geometry,
+# which coal only reads) is made once per shape. (fcl's geometries stay one per
+# object: its contacts name the geometry, which must say whose it is.)
+_PRIMITIVES: dict[int, tuple] = {}  # id(shape) -> (shape, T_link_shape, _Lowest, coal geometry)
+
+
+def _primitive(shape) -> tuple:
+    got = _PRIMITIVES.get(id(shape))
+    if got is None or got[0] is not shape:
+        got = _PRIMITIVES[id(shape)] = (shape, shape.matrix, _Lowest(shape), _coal_geometry(shape))
+    return got
 
 
 def _convex_hull(fcl, meshes: "MeshLibrary", name: str):
@@ -194,17 +224,16 @@ class _Lowest:
     __slots__ = ("vertices", "half", "round", "disc")
 
     def __init__(self, shape=None, vertices: np.ndarray | None = None):
-        from ._shapes import BoxShape, CapsuleShape, CylinderShape, SphereShape
-
         self.vertices = vertices
         self.half, self.round, self.disc = np.zeros(3), 0.0, 0.0
-        if isinstance(shape, BoxShape):
+        kind = getattr(shape, "type", None)
+        if kind == "box":
             self.half = np.asarray(shape.size, dtype=float) / 2
-        elif isinstance(shape, SphereShape):
+        elif kind == "sphere":
             self.round = float(shape.radius)
-        elif isinstance(shape, CylinderShape):
+        elif kind == "cylinder":
             self.half, self.disc = np.array([0.0, 0.0, shape.length / 2]), float(shape.radius)
-        elif isinstance(shape, CapsuleShape):
+        elif kind == "capsule":
             self.half, self.round = np.array([0.0, 0.0, shape.length / 2]), float(shape.radius)
         elif vertices is None:
             raise TypeError(f"no lowest point for {shape!r}")
@@ -273,7 +302,8 @@ def link_shapes(design: Design, ref: LinkRef, fcl, meshes: "MeshLibrary") -> lis
             out.append((_convex_hull(fcl, meshes, s.file), s.matrix,
                         _hull_lowest(meshes.load(s.file).vertices.astype(float))))
         else:
-            out.append((_geometry(fcl, s), s.matrix, _Lowest(s)))
+            _, T, lowest, cgeom = _primitive(s)
+            out.append(((_fcl_geometry(fcl, s), cgeom), T, lowest))
     return out
 
 
@@ -439,8 +469,8 @@ class CollisionModel:
         self._group = np.concatenate([weld_groups(model), np.full(len(self.bodies) - self.n_links, -1)])[self._obj_body]
         self._rigid_depth: dict[tuple[int, int], float | None] = {}
         self.resting = self._resting_links(model, design)
-        self._not_resting = np.array([k for k in range(self._n_link_objects) if int(self._obj_link[k]) not in self.resting],
-                                     dtype=int)  # the link objects whose clearance to the floor counts
+        # The link objects whose clearance to the floor counts.
+        self._not_resting = np.flatnonzero(~np.isin(self._obj_link, sorted(self.resting))).astype(int)
         index = model.index
         docked: set[tuple[int, int]] = set()
         for c in design.connections:
