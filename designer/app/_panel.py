@@ -198,7 +198,7 @@ class ClientPanel:
         on(self.remove_btn, self._ask_remove)
         on(self.clear_btn, lambda: self.select(None))
         on(self.reset_btn, lambda: self.run(app.session.reset_pose))
-        on(self.random_btn, lambda: self.run(app.session.random_pose))
+        on(self.random_btn, lambda: self.run(lambda: self.message(app.session.random_pose().describe())))
         on(self.dl_aim, lambda: self.download("design.aim.json", app.session.aim_json))
         on(self.dl_design, lambda: self.download("design.json", app.session.design_json))
         on(self.dl_urdf, lambda: self.download("design.urdf", app.session.urdf))

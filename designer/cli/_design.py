@@ -158,7 +158,8 @@ def cmd_export_urdf(a) -> int:
 def cmd_export_mjcf(a) -> int:
     from ..formats import export_mjcf
 
-    _d, res = _export_with_meshes(a, lambda d, **mesh: (export_mjcf(d, **mesh), {}))
+    library = _meshes(a.catalog)
+    _d, res = _export_with_meshes(a, lambda d, **mesh: (export_mjcf(d, meshes=library, **mesh), {}))
     for cut in res.cut_connections:
         print(f"note: {cut.describe().replace('; cut', '; kept as a weld equality')}", file=sys.stderr)
     for note in res.notes:
@@ -191,7 +192,7 @@ def cmd_workspace(a) -> int:
         bar = tqdm(total=a.samples, unit="samples", file=sys.stderr)
         progress = lambda done, total: bar.update(done - bar.n)
     cm = None
-    if a.collision_free:
+    if not a.allow_collisions:  # collision-free by default (--collision-free, the old switch, says the same)
         from ..physics import collision_model_of
 
         cm = collision_model_of(d, _meshes(a.catalog))
@@ -200,6 +201,9 @@ def cmd_workspace(a) -> int:
     if bar is not None:
         bar.close()
     summary = {"link": model.labels[link], **ws.summary()}
+    if cm is not None and not ws.n_points:
+        print(f"note: at every one of the {ws.n_samples} samples links interpenetrate (each other, the floor or an "
+              "obstacle): no collision-free pose was found; --allow-collisions keeps them", file=sys.stderr)
     if a.output:
         write_ply(ws.points, a.output)
         summary["ply"] = a.output
@@ -235,5 +239,8 @@ def register(add) -> None:
     sp.add_argument("-o", "--output", metavar="cloud.ply")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--progress", action="store_true", help="always show a progress bar")
-    sp.add_argument("--collision-free", action="store_true",
-                    help="drop samples at which links interpenetrate (reported as n_colliding)")
+    which = sp.add_mutually_exclusive_group()
+    which.add_argument("--collision-free", action="store_true",
+                       help="drop samples at which links interpenetrate, reported as n_colliding (the default)")
+    which.add_argument("--allow-collisions", action="store_true",
+                       help="keep the samples at which links interpenetrate (n_colliding: null)")
