@@ -34,7 +34,10 @@ def test_check_works_on_every_example(path, capsys):
 def test_check_reports_a_collision_at_a_given_pose_and_exits_1(tmp_path):
     q = tmp_path / "q.json"
     q.write_text(json.dumps({"J1_q2": float(np.radians(-75))}))
-    rc, out, err = run(ROOT / "examples" / "fig4_two_chain.json", "--q", q)
+    bare = json.loads((ROOT / "examples" / "fig4_two_chain.json").read_text())
+    bare.pop("environment", None)  # the links' own collision, without the floor the example stands on
+    (tmp_path / "two.json").write_text(json.dumps(bare))
+    rc, out, err = run(tmp_path / "two.json", "--q", q)
     r = json.loads(out)
     assert rc == 1 and not r["feasible"] and r["collisions"] == [
         {"a": {"module": "m1", "link": "base", "label": "L1"}, "b": {"module": "m2", "link": "end", "label": "L4"},

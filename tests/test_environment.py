@@ -31,7 +31,9 @@ def box(name, size, at, rz=0.0):
 
 
 def test_old_files_have_no_floor_and_a_new_floor_sits_under_the_root_module():
-    d = load(ROOT / "examples" / "fig4_two_chain.json")
+    old = json.loads((ROOT / "examples" / "fig4_two_chain.json").read_text())
+    old.pop("environment", None)  # a file from before surroundings (the shipped examples all have a floor now)
+    d = load(json.dumps(old))
     assert d.environment is None and collision_model_of(d).floor_z is None
     d = d.set_floor("auto")
     assert collision_model_of(d).floor_z == pytest.approx(-0.025)  # the bottom face of m1's base prism

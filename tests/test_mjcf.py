@@ -480,7 +480,7 @@ def test_mujoco_finds_the_contacts_designer_check_reports_at_random_poses(path, 
     pair that either puts within 0.3 mm of the 2 mm threshold (1.7 to 2.3
     mm) is not compared: it may fall on either side in either engine. The
     depths of the pairs both find agree within 0.3 mm."""
-    from designer._cli_physics import check_report  # what designer check prints
+    from designer.cli._physics import check_report  # what designer check prints
 
     from .oracles import (
         BAND,
