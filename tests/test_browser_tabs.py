@@ -67,6 +67,7 @@ JS_CHART = """() => {
 
 def test_the_load_chart_fills_the_panel_and_clips_no_label(open_page):
     h, page = open_page(on_floor(fig4_chain(3)))
+    page.get_by_role("tab", name="Analysis").click()  # Physics is one of its tabs
     page.get_by_role("tab", name="Physics").click()
     got = page.wait_for_function(JS_CHART, timeout=SLOW).json_value()
     assert got["width"] >= 0.95 * got["panel"], got  # the bars use the panel's width

@@ -761,7 +761,8 @@ def test_improv_example_in_the_page_with_meshes_and_sliders():
         lim = np.degrees(d.axis_limits())
         for k, axis in enumerate(lay.axis_names):
             el = page.client.gui_by_label(axis, type="slider")
-            assert (el.props["min"], el.props["max"]) == pytest.approx(tuple(lim[k]))
+            lo, hi = el.props["min"], el.props["max"]  # the limits, rounded inwards to the slider's 0.5 deg step
+            assert lim[k][0] - 1e-9 <= lo < lim[k][0] + 0.5 and lim[k][1] - 0.5 < hi <= lim[k][1] + 1e-9, (lo, hi)
             assert float(el.value) == pytest.approx(np.degrees(d.q_vector()[k]), abs=0.5)
         for i, ref in enumerate(model.links):
             link = d.type_of(ref.module).links[ref.index].name
