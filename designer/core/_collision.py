@@ -574,6 +574,13 @@ class CollisionModel:
         objects = np.asarray(objects, dtype=int)
         if self.floor_z is None or not objects.size:
             return []
+        if objects.size <= 8:  # a move near a leaf: a few shapes, cheaper one by one than through numpy
+            out = []
+            for k in objects:
+                d = self.floor_z - self._lowest[k](self._world[k])
+                if d > 0.0:
+                    out.append((int(self._obj_link[k]), d))
+            return out
         depth = self.floor_z - self._lowest_points(self._world, objects)
         below = np.flatnonzero(depth > 0.0)
         return [(int(self._obj_link[objects[k]]), float(depth[k])) for k in below]
