@@ -19,6 +19,7 @@ Run from the repository root::
     python bench/bench_physics.py                 # sizes 8, 64, 256
     python bench/bench_physics.py --sizes 8,64
     python bench/bench_physics.py --floor         # each design also on a floor under its root (as new designs are)
+    python bench/bench_physics.py --floor --sizes 64 --only "tree 64 + floor"   # one row
 
 Prints a table; asserts nothing.
 """
@@ -109,6 +110,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="8,64,256")
     ap.add_argument("--floor", action="store_true", help="also time each design on a floor under its root")
+    ap.add_argument("--only", metavar="ROW", help='time only the design of this row ("tree 64 + floor")')
     a = ap.parse_args()
     rng = np.random.default_rng(0)
     head = ["design", "links", "shapes", "compile [ms]", "root-axis move [ms]", "leaf-axis move [ms]",
@@ -120,7 +122,8 @@ def main() -> None:
         if a.floor:
             designs += [(f"{name} + floor", d.set_floor("auto")) for name, d in designs]
         for name, d in designs:
-            print("| " + " | ".join(bench(name, d, rng)) + " |", flush=True)
+            if a.only is None or name == a.only:
+                print("| " + " | ".join(bench(name, d, rng)) + " |", flush=True)
 
 
 if __name__ == "__main__":
