@@ -249,7 +249,7 @@ def worst_load(design: Design, samples: int, rng=None, q_base=None, collision_fr
     joints, which keep their ``q_base`` values (default: the design's own,
     which close the loops), so every sample is as closed as ``q_base``.
     ``collision_free=True`` skips samples at which links interpenetrate
-    (python-fcl; counted in ``n_colliding``). Random sampling finds the
+    (the collision model of designer.physics; counted in ``n_colliding``). Random sampling finds the
     worst case from below: the true maximum can only be larger.
 
     Returns (JSON-friendly) ``{"max_load_ratio", "axis", "torque_nm",
