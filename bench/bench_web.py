@@ -88,8 +88,10 @@ def acks(c) -> int:
 
 
 def md(c, prefix: str) -> str | None:
+    """The markdown starting with ``prefix`` (case aside: the metrics table's head
+    was "| metric |" before issue 17 and "| Metric |" after)."""
     for m in c.markdown_contents():
-        if m.startswith(prefix):
+        if m.lower().startswith(prefix.lower()):
             return m
     return None
 

@@ -455,6 +455,10 @@ class Session:
         self._saver.submit(self._design, self.title, 0.0 if immediate else self._pose_save_interval,
                            self._save_generation)
 
+    def durable(self) -> bool:
+        """Whether the last structural edit is on disk already (see wait_durable)."""
+        return self.wait_durable(0.0)
+
     def wait_durable(self, timeout: float = 10.0) -> bool:
         """Wait until the last structural edit is on disk (written, flushed and
         renamed into place by the autosave); True once it is, or when there

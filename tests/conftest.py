@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import pytest
 
+from designer.testing import DesignerHarness
+
 SLOW_FILES = ("test_browser.py", "test_browser_panel.py", "test_browser_tabs.py", "test_browser_view.py")
 SLOW_TESTS = (
     "test_search.py::test_example_task_finds_a_three_module_arm_that_reaches_every_target_by_designer_fk",
@@ -48,3 +50,13 @@ def pytest_collection_modifyitems(config, items):
         base = f"{file}::{name.split('[', 1)[0]}"
         if file in SLOW_FILES or base in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture
+def harness():
+    """A designer on the embedded default design (the paper's Fig. 3(b) ring), stopped after the test."""
+    h = DesignerHarness(timeout=30.0)
+    try:
+        yield h
+    finally:
+        h.close()

@@ -27,7 +27,6 @@ if not os.path.exists(CHROMIUM):
                 allow_module_level=True)
 sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright pip package is not installed")
 
-from designer.testing import DesignerHarness  # noqa: E402
 
 from .waiting import wait_until  # noqa: E402
 
@@ -53,14 +52,6 @@ def browser_pose(page, name: str) -> np.ndarray:
     root = np.array(m["root"]).reshape(4, 4).T
     return np.linalg.inv(root) @ node
 
-
-@pytest.fixture
-def harness():
-    h = DesignerHarness(timeout=30.0)
-    try:
-        yield h
-    finally:
-        h.close()
 
 
 @pytest.fixture

@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
-import time
 
 import numpy as np
 import pytest
@@ -23,7 +22,7 @@ if not os.path.exists(CHROMIUM):
                 allow_module_level=True)
 sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright pip package is not installed")
 
-from designer.testing import DesignerHarness  # noqa: E402
+from .waiting import wait_until  # noqa: E402
 
 SLOW = 60_000  # ms: on 2 cores the page spends several seconds compiling shaders after load
 
@@ -45,25 +44,6 @@ JS_PROJECT = """(points) => {
     });
 }"""
 
-
-def wait_until(pred, timeout: float, message):
-    end = time.monotonic() + timeout
-    while True:
-        v = pred()
-        if v:
-            return v
-        if time.monotonic() > end:
-            raise AssertionError(message() if callable(message) else message)
-        time.sleep(0.2)
-
-
-@pytest.fixture
-def harness():
-    h = DesignerHarness(timeout=30.0)
-    try:
-        yield h
-    finally:
-        h.close()
 
 
 @pytest.fixture

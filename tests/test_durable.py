@@ -52,6 +52,7 @@ def test_every_acknowledged_attach_is_already_in_the_autosave_file(tmp_path):
             assert len(h.session.design.modules) == k + 2, page.errors()
             if on_disk != k + 2:
                 lost.append((k, on_disk))
+            h.settle(page)  # the scene (another stream than the acknowledgement) has arrived too
         assert not lost, f"acknowledged attaches not yet on disk (attach, modules in the file): {lost}"
 
 

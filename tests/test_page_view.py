@@ -5,19 +5,8 @@ the attach preview. What shows in a real browser is tests/test_browser_view.py."
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from designer.app._camera import PANEL_PX, fit_camera, project
-from designer.testing import DesignerHarness
-
-
-@pytest.fixture
-def harness():
-    h = DesignerHarness(timeout=30.0)
-    try:
-        yield h
-    finally:
-        h.close()
 
 
 def _inside_free(page, points, width=640, height=480):

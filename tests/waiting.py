@@ -12,16 +12,17 @@ import time
 from typing import Any, Callable
 
 
-def wait_until(pred: Callable[[], Any], timeout: float, message: str, *, poll: float = 0.05) -> Any:
+def wait_until(pred: Callable[[], Any], timeout: float, message: str | Callable[[], str], *,
+               poll: float = 0.05) -> Any:
     """``pred()``'s first truthy value, polled until ``timeout`` seconds have
-    passed (then AssertionError with ``message``)."""
+    passed (then AssertionError with ``message``, or what ``message()`` says then)."""
     end = time.monotonic() + timeout
     while True:
         v = pred()
         if v:
             return v
         if time.monotonic() > end:
-            raise AssertionError(f"{message} (waited {timeout:g} s)")
+            raise AssertionError(f"{message() if callable(message) else message} (waited {timeout:g} s)")
         time.sleep(poll)
 
 

@@ -266,9 +266,11 @@ class DesignerApp:
                 else:
                     self._apply_one(run[-1])  # a run of drags of one handle: the newest
             acks = Counter(ev.client_id for ev in run if ev.acknowledge)
-            if acks and run[0].kind != "slider" and not self.session.wait_durable(DURABLE_WAIT_S):
-                self.session._warn(f"the autosave has not written the last edit after {DURABLE_WAIT_S:.0f} s; "
-                                   "it is kept in memory and written as soon as the disk allows")
+            if acks and run[0].kind != "slider" and not self.session.durable():
+                self._flush()  # the pages see the edit at once; its acknowledgement waits for the disk
+                if not self.session.wait_durable(DURABLE_WAIT_S):
+                    self.session._warn(f"the autosave has not written the last edit after {DURABLE_WAIT_S:.0f} s; "
+                                       "it is kept in memory and written as soon as the disk allows")
             if acks:
                 self._epoch += 1
                 show(self._epoch_md, Md(f"epoch {self._epoch}"))
