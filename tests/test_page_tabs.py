@@ -11,7 +11,7 @@ import pytest
 from designer.core import load
 from designer.examples import fig4_chain
 from designer.physics import collisions, floor_height
-from designer.testing import DesignerHarness
+from designer.testing import DesignerHarness, PageRefused
 
 EX = Path(__file__).resolve().parents[1] / "examples"
 DESIGNS = sorted(p for p in EX.glob("*.json") if json.loads(p.read_text()).get("format") == "modular-designer/design")
@@ -312,3 +312,26 @@ def test_the_results_table_is_narrow_enough_for_the_panel():
         assert max(len(shown_text(r)) for r in rows) <= 60, max(rows, key=len)
         ranks = [r["rank"] for r in page.search_results()]
         assert ranks == [str(k) for k in range(1, 11)] and len({r["hash"] for r in page.search_results()}) == 10
+
+
+def test_an_attach_elsewhere_leaves_the_torque_marks_as_they_are():
+    """The marks are not re-made on every structural edit (that cost a few hundred
+    messages per attach on a 128-module tree): only a mark whose joint changed is."""
+    with DesignerHarness(fig4_chain(3)) as h:
+        page = h.page()
+        before = page.load_marks()
+        assert before  # the chain overloads its first joint
+        mark = page.client.mark()
+        n = len(h.session.design.modules)
+        for m, p in reversed(page.free_port_markers()):  # the first free port a tool fits at
+            page.click_port(m, p)
+            try:
+                page.attach("tool", port=1)
+                break
+            except PageRefused:
+                continue
+        assert len(h.session.design.modules) == n + 1
+        page.load_marks()  # settled: the Physics view that follows has run
+        removed = [m for m in page.client.messages_since(mark)
+                   if m.get("type") == "RemoveSceneNodeMessage" and "/load_" in m.get("name", "")]
+        assert not removed, removed

@@ -150,13 +150,13 @@ class SceneView:
         """Bring the scene to ``design`` at ``poses`` (T_world_link per model link)."""
         model = model_of(design)
         scene = self.server.scene
-        self.clear_loads()  # redrawn by the Physics view that follows every change
         names: dict[LinkRef, str] = {}
         for i, l in enumerate(model.links):  # topological order: a parent is named before its children
             spec = design.type_of(l.module).links[l.index]
             p = int(model.parent[i])
             base = ROOT if p < 0 else names[model.links[p]]
             names[l] = f"{base}/{link_key(l.module, spec.name)}"
+        self._drop_stale_loads(model, names)  # the rest stay; the Physics view that follows updates their bands
         # Links gone, re-parented, or whose module changed type: removed (deepest first,
         # so a parent's removal never takes a child we still hold a handle to).
         for l in sorted(self._links, key=lambda r: -self._links[r].name.count("/")):
@@ -372,6 +372,18 @@ class SceneView:
                 self._env[key] = (h, shape, T)
 
     # ----------------------------------------------------------- loads
+    def _drop_stale_loads(self, model, names: dict) -> None:
+        """Remove the torque marks whose joint is gone or hangs from another frame
+        now (a structural edit elsewhere leaves the others as they are: re-making
+        every mark on each attach cost a few hundred messages on large designs)."""
+        for l in list(self._loads):
+            h = self._loads[l][1]
+            i = model.index.get(l)
+            p = int(model.parent[i]) if i is not None else -1
+            if p < 0 or h.name.rsplit("/load_", 1)[0] != names[model.links[p]]:
+                h.remove()
+                del self._loads[l]
+
     def clear_loads(self) -> None:
         for _band, h in self._loads.values():
             h.remove()
