@@ -58,19 +58,7 @@ def open_regular(path: str | os.PathLike, source: str, error: type[Exception]):
     problem = regular_file_problem(path)
     if problem:
         raise error(f"{source}: {problem}")
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | getattr(os, "O_CLOEXEC", 0))
-    except OSError as e:
-        raise error(f"{source}: cannot read: {e.strerror or e}") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise error(f"{source}: is {_kind(st.st_mode)}, not a regular file; it is not read")
-        os.set_blocking(fd, True)
-        return os.fdopen(fd, "rb")
-    except BaseException:
-        os.close(fd)
-        raise
+    return _open_checked(path, os.O_RDONLY, source, error, ("read", "read"), lambda fd: os.fdopen(fd, "rb"))
 
 
 def open_append(path: str | os.PathLike, source: str, error: type[Exception]):
@@ -81,17 +69,23 @@ def open_append(path: str | os.PathLike, source: str, error: type[Exception]):
         problem = regular_file_problem(path)
         if problem:
             raise error(f"{source}: {problem}")
+    return _open_checked(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, source, error, ("write", "written"),
+                         lambda fd: os.fdopen(fd, "a", encoding="utf-8"))
+
+
+def _open_checked(path, flags: int, source: str, error: type[Exception], verbs: tuple[str, str], wrap):
+    """Open without blocking (a FIFO cannot hold us), check the descriptor is
+    a regular file, then make it blocking and hand it to ``wrap``."""
     try:
-        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NONBLOCK | os.O_NOCTTY
-                     | getattr(os, "O_CLOEXEC", 0), 0o666)
+        fd = os.open(path, flags | os.O_NONBLOCK | os.O_NOCTTY | getattr(os, "O_CLOEXEC", 0), 0o666)
     except OSError as e:
-        raise error(f"{source}: cannot write: {e.strerror or e}") from None
+        raise error(f"{source}: cannot {verbs[0]}: {e.strerror or e}") from None
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            raise error(f"{source}: is {_kind(st.st_mode)}, not a regular file; it is not written")
+            raise error(f"{source}: is {_kind(st.st_mode)}, not a regular file; it is not {verbs[1]}")
         os.set_blocking(fd, True)
-        return os.fdopen(fd, "a", encoding="utf-8")
+        return wrap(fd)
     except BaseException:
         os.close(fd)
         raise
