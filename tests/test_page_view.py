@@ -136,6 +136,7 @@ def test_a_click_through_a_port_selects_the_port_and_on_empty_space_clears(harne
 def test_port_numbers_are_legible_and_hidden_behind_geometry(harness):
     page = harness.page()
     page.open_example("fig4_six_chain")
+    page.click_module("m2")  # port numbers show on the selected module (tests/test_page_labels.py)
     labels = [n for n in page.client.scene_names("/design") if n.endswith("/label") and "/port" in n]
     assert labels
     for n in labels:

@@ -25,6 +25,7 @@ from ._camera import ViewControls
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._explore_tab import ExploreTab
+from ._ghost import AttachGhost, PageLabels, port_fit_of
 from ._markup import Html, Md, add_html, add_markdown, esc, show
 from ._views import WORST_SAMPLES, aim_markdown, slider_range, worst_case_markdown
 
@@ -35,9 +36,10 @@ SLIDER_STEP = 0.5  # degrees
 TOAST_SECONDS = {"Done": 4.0, "Refused": 10.0, "Warning": 12.0}
 """How long a notification stays (the status line keeps the message until the design changes)."""
 GETTING_STARTED = Md(
-    "1. **Look around**: drag in the 3-D view to turn it, scroll to zoom. Green dots are free ports.\n"
+    "1. **Look around**: drag in the 3-D view to turn it, scroll to zoom. Green dots are free ports "
+    "(grey: nothing fits there).\n"
     "2. **Add a module**: click a green port; in *Build* choose *Module type*, *Its port* and *Twist*, "
-    "press **Attach**. (An empty design starts with **Place as new molecule**.)\n"
+    "a ghost shows where it would go (red: it would collide), press **Attach**. (An empty design starts with **Place as new molecule**.)\n"
     "3. **Move it**: drag the sliders in *Joints*, or the tool's handle in *Pose*.\n"
     "4. **Understand it**: *Analysis* shows the AIM, the kinematic graph, the metrics and the torques.\n"
     "5. **Keep it**: *Files* downloads it (design, URDF, MJCF) and opens examples. Every edit can be "
@@ -120,6 +122,7 @@ class ClientPanel:
             self.type_dd = gui.add_dropdown("Module type", cat.names, initial_value=cat.names[0])
             self.port_dd = gui.add_dropdown("Its port", self._port_options(cat.names[0]))
             self.twist_dd = gui.add_dropdown("Twist (quarter turns)", TWIST_OPTIONS, initial_value="0")
+            self.ghost = AttachGhost(self, gui)  # the attach preview (app/_ghost.py)
             self.attach_btn = gui.add_button("Attach", hint="Attach a new module by 'Its port' to the selected free port")
             self.connect_btn = gui.add_button("Connect selected ports", hint="Join the two selected free ports (closes a loop)")
             self.place_btn = gui.add_button("Place as new molecule", hint="Place a module of this type as the root of a new molecule")
@@ -127,6 +130,10 @@ class ClientPanel:
             self.remove_btn = gui.add_button("Remove selected module", color="red",
                                              hint="Asks first, naming what would float away with it")
             self.view_controls = ViewControls(self, gui)
+            self.labels = PageLabels(self, gui)
+        self._build_handles = {id(h) for h in (self.type_dd, self.port_dd, self.twist_dd, self.attach_btn,
+                                                self.connect_btn, self.place_btn, self.clear_btn, self.remove_btn,
+                                                self.labels.names_cb)}
         self._joints_tab = tabs.add_tab("Joints", icon=viser.Icon.ADJUSTMENTS)
         with self._joints_tab:
             self.reset_btn = gui.add_button("Reset pose", color="gray")
@@ -266,12 +273,18 @@ class ClientPanel:
         The callback is ``async`` so viser runs it on its event loop in the
         order messages arrive; it only records the event."""
         app, cid = self.app, self.client.client_id
-        if not getattr(self, "_building_pose", False) and handle not in (self.undo_btn, self.redo_btn):
-            inner = fn
+        if handle not in (self.undo_btn, self.redo_btn):
+            inner, pose = fn, getattr(self, "_building_pose", False)
 
             def fn():  # a control of another tab than Pose: the tool handle hides (PosingTab.left_tab)
-                self.posing_tab.left_tab()
+                if not pose:
+                    self.posing_tab.left_tab()
+                build = id(handle) in self._build_handles
+                if not build:  # another tab than Build: the attach ghost goes
+                    self.ghost.left_tab()
                 inner()
+                if build:
+                    self.ghost.used()
 
         async def record(event) -> None:
             if getattr(event, "client", None) is None:  # our own write from Python
@@ -495,6 +508,7 @@ class ClientPanel:
             ports = [p for p in self.sel.ports if p != ref] + [ref]
             self.sel = Selection(ports=ports[-2:], module=None)
             self._show_selection()
+            self.ghost.used()  # a port chosen: its ghost shows, whichever tab was used last
 
     def on_module_click(self, module: str, ray=None) -> None:
         """A click on a module's mesh; one whose ray passes a free port's marker
@@ -525,6 +539,9 @@ class ClientPanel:
         if self.sel.ports:
             lines.append("Selected port" + ("s: " if len(self.sel.ports) > 1 else ": ") +
                          ", ".join(f"**{esc(p)}**" for p in self.sel.ports))
+            why = port_fit_of(self.app).why(d, self.sel.ports[-1])
+            if why:
+                lines.append(f"Nothing can be attached at {esc(self.sel.ports[-1])} (its marker is grey): {esc(why)}.")
         if self.sel.module:
             lines.append(f"Selected module: **{esc(self.sel.module)}** ({esc(d.module(self.sel.module).type)})")
         if not lines:
@@ -558,6 +575,9 @@ class ClientPanel:
                     self._sel_nodes.append(cs.add_mesh_simple(f"{frame}/selected_highlight", *hull,
                                                               color=SELECTED_COLOR, opacity=0.45,
                                                               cast_shadow=False, receive_shadow=False))
+        named = list(dict.fromkeys(([self.sel.module] if self.sel.module else []) + [p.module for p in self.sel.ports]))
+        self._sel_nodes += self.labels.make(d, named)  # names and port numbers, none over another
+        self.ghost.update()
 
     # ------------------------------------------------------------ refresh
     def refresh(self, *, structure: bool, only_axes: set[str] | None = None) -> None:
@@ -591,6 +611,10 @@ class ClientPanel:
                     self.graph_dd.options = opts
             self._set_slider_values(d, None if structure else only_axes)
             self.posing_tab.show(structure=structure)
+            port_fit_of(self.app).request(d)
+            if not structure:
+                self.ghost.update()  # it follows the pose
+                self.labels.pose_changed()
 
     def _sync_sliders(self, d) -> None:
         """One folder of sliders per module with joint axes; only modules whose
@@ -685,6 +709,17 @@ class ClientPanel:
             if abs(h.value - v) > 1e-6 and not pending(cid, key):
                 _write_value(h, v)
 
+    def show_port_fit(self) -> None:
+        """Which free ports take a module changed (app/_ghost.py): say why at a selected port."""
+        with self._lock:
+            if self.sel.ports:
+                self._show_selection()
+
+    def relabel(self) -> None:
+        """The page's camera (or the pose) stopped moving: sort its labels out again."""
+        with self._lock, self.client.atomic():
+            self._show_selection()
+
     def show_derived(self, metrics_text: Md, graph: Html) -> None:
         with self._lock:
             show(self.metrics_md, metrics_text)
@@ -774,4 +809,5 @@ class ClientPanel:
         """Bring the given sliders to the design's values (after a merged move)."""
         with self._lock, self.client.atomic():
             self.posing_tab.left_tab()  # the Joints tab was used
+            self.ghost.left_tab()
             self._set_slider_values(self.app.session.design, keys=list(keys))

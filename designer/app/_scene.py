@@ -41,6 +41,8 @@ PORT_LABEL_SCALE = 1.1
 """Port numbers: 13 CSS px (viser draws a screen label 12 px x its scale)."""
 NAME_LABEL_SCALE = 1.2
 FREE_PORT_COLOR = (40, 200, 90)
+BLOCKED_PORT_COLOR = (150, 150, 150)
+"""A free port where no module type fits (app/_ghost.py, PortFit)."""
 COLLIDING_COLOR = (230, 30, 30)
 OBSTACLE_COLOR = (235, 140, 50)
 OBSTACLE_OPACITY = 0.4
@@ -182,12 +184,7 @@ class SceneView:
             if nodes is None:
                 frame = scene.add_frame(names[l], show_axes=False)
                 nodes = _LinkNodes(names[l], frame)
-                self._links[l] = nodes
-                if l.index == 0:
-                    box = self._mesh_box(spec.mesh) if spec.mesh else None  # at its mesh's centre, not a port's
-                    nodes.extras["name"] = scene.add_label(f"{names[l]}/name", l.module,
-                                                           position=(0.0, 0.0, 0.0) if box is None else box.mean(axis=0),
-                                                           font_screen_scale=NAME_LABEL_SCALE, anchor="center-center")
+                self._links[l] = nodes  # names and port numbers are each page's own (_ghost.PageLabels)
             t = design.type_of(l.module)
             is_leaf_end = len(t.links) >= 2 and l.index == len(t.links) - 1 and spec.name not in used_links.get(l.module, ())
             self._sync_extras(design, l, spec, nodes, free[l.module], is_root=(l.index == 0 and l.module in roots),
@@ -266,9 +263,6 @@ class SceneView:
             def make(p=p, T=T, nm=nm):
                 h = scene.add_icosphere(f"{base}/{nm}", radius=PORT_RADIUS, color=FREE_PORT_COLOR,
                                         position=T[:3, 3] + T[:3, 2] * PORT_RADIUS, subdivisions=1)
-                # Just outside the marker along the port's axis, hidden behind geometry (depth-tested).
-                scene.add_label(f"{base}/{nm}/label", str(p), position=T[:3, 2] * PORT_RADIUS * 1.6,
-                                font_screen_scale=PORT_LABEL_SCALE, depth_test=True, anchor="center-center")
                 if self.on_port_click is not None:
                     cb = self.on_port_click
 
@@ -530,6 +524,16 @@ class SceneView:
             except CatalogError:
                 self._boxes[key] = None
         return self._boxes[key]
+
+    def show_port_fit(self, blocked) -> None:
+        """Free-port markers where nothing can be attached (``blocked``: PortRefs) grey, the others green."""
+        refs = {(r.module, r.port) for r in blocked}
+        for l, nodes in self._links.items():
+            for nm, h in nodes.extras.items():
+                if nm.startswith("port"):
+                    c = BLOCKED_PORT_COLOR if (l.module, int(nm[4:])) in refs else FREE_PORT_COLOR
+                    if tuple(h.color) != c:
+                        h.color = c
 
     def mesh_instances(self) -> dict[LinkRef, tuple[str, int]]:
         """Where each link's mesh is drawn: (batched mesh node, instance index)."""
