@@ -26,6 +26,7 @@ from ._explorer import (
     targets_text,
     task_fields,
 )
+from ._ghost import DesignPreview
 from ._markup import Md, add_markdown, cell, code, esc, show
 from ._page import Page
 
@@ -33,6 +34,8 @@ RESULTS_SHOWN = 10
 NO_RESULT = "(no results yet)"
 NO_CHOICE = "(choose a result: yours is no longer listed)"
 FIRST_REACHED = "(the first it reaches)"
+PREVIEW_3D = "Preview in 3-D"
+HIDE_PREVIEW = "Hide the 3-D preview"
 HEAD = "**Explore**"
 
 
@@ -150,6 +153,9 @@ class ExploreTab:
         self.preview_md = add_markdown(gui, Md(""), visible=False)
         self.pose_dd = gui.add_dropdown("Pose at target", (FIRST_REACHED,), initial_value=FIRST_REACHED)
         self.open_btn = gui.add_button("Open result", hint="Make it the current design (Undo brings yours back)")
+        self.preview_btn = gui.add_button(PREVIEW_3D, color="gray",
+                                          hint="Show the chosen result translucent in your 3-D view, before Open")
+        self.preview3d = DesignPreview(panel)
         self.download_btn = gui.add_button("Download results (JSON lines)", visible=False,
                                            hint="Every record of the last search: hash, design, scores, joint values")
         self.targets_cb = gui.add_checkbox("Show targets in the 3-D view", self.app.targets_shown)
@@ -161,6 +167,7 @@ class ExploreTab:
         on(self.start_btn, self._start)
         on(self.stop_btn, self._stop)
         on(self.open_btn, self._open)
+        on(self.preview_btn, self._toggle_preview)
         on(self.download_btn, self._download)
         on(self.targets_cb, lambda: self.app.show_targets(self.targets_cb.value), "on_update")
         upload, app, cid = self.upload, self.app, panel.client.client_id
@@ -213,6 +220,9 @@ class ExploreTab:
             if not st.results:
                 self._chosen = None
             self._show_preview(st)
+            if self.preview3d.shown is not None and not any(r["hash"].startswith(self.preview3d.shown)
+                                                            for r in st.results):
+                self.hide_preview()  # it is no longer listed
         has_file = bool(st.output) and not st.running and bool(st.results)
         if self.download_btn.visible != has_file:
             self.download_btn.visible = has_file
@@ -224,6 +234,8 @@ class ExploreTab:
         value = self.result_dd.value
         self._chosen = label_hash(value)
         self._show_preview(self.app.explorer.state())
+        if self.preview3d.shown is not None:  # the 3-D preview follows the choice
+            self.panel.run(self._preview_chosen)
 
     def _show_preview(self, st) -> None:
         """What the chosen result is, before Open: its robot, scores and metrics."""
@@ -358,7 +370,41 @@ class ExploreTab:
 
         done: list[str] = []
         if self.panel.run(lambda: done.append(open_it())):
+            self.hide_preview()
             self.panel.message(done[0])
+
+    # ------------------------------------------------------ 3-D preview
+    def _toggle_preview(self) -> None:
+        if self.preview3d.shown is not None:
+            self.hide_preview()
+            return
+        self.panel.run(self._preview_chosen)
+
+    def _preview_chosen(self) -> None:
+        """Draw the chosen result (at the pose Open would give it) in this page's view and frame both designs."""
+        import numpy as np
+
+        from ._camera import frame_client
+
+        value = self.result_dd.value
+        short = label_hash(value)
+        if short is None:
+            raise DesignerError("no result to preview: start a search, then choose one in Result"
+                                if value == NO_RESULT else f"{value!r} is not one of the results listed")
+        ex = self.app.explorer
+        rec, _rank = ex.result(short)
+        target = None if self.pose_dd.value == FIRST_REACHED else self.pose_dd.value
+        design, _note = ex.result_design(rec, target)
+        pts = self.preview3d.show(rec["hash"][:HASH_SHOWN], design)
+        s = self.app.session
+        frame_client(self.panel.client, np.concatenate([pts, self.app.scene.frame_points(s.design, s.poses())]))
+        self.preview_btn.label = HIDE_PREVIEW
+
+    def hide_preview(self) -> None:
+        if self.preview3d.shown is not None:
+            self.preview3d.clear()
+        if self.preview_btn.label != PREVIEW_3D:
+            self.preview_btn.label = PREVIEW_3D
 
     def _download(self) -> None:
         st = self.app.explorer.state()

@@ -168,6 +168,7 @@ class ClientPanel:
             self.env_tab = EnvironmentTab(self, gui)
         with tabs.add_tab("Explore", icon=viser.Icon.SEARCH):
             self.explore_tab = ExploreTab(self, gui)
+        self._explore_handles = {id(h) for h in vars(self.explore_tab).values() if hasattr(h, "_impl")}
         with tabs.add_tab("Files", icon=viser.Icon.FILES):
             labels = app.example_labels()
             names = list(labels.values()) or ["(none)"]
@@ -282,6 +283,8 @@ class ClientPanel:
                 build = id(handle) in self._build_handles
                 if not build:  # another tab than Build: the attach ghost goes
                     self.ghost.left_tab()
+                if id(handle) not in self._explore_handles:  # another tab than Explore: its 3-D preview goes
+                    self.explore_tab.hide_preview()
                 inner()
                 if build:
                     self.ghost.used()
