@@ -48,8 +48,9 @@ RESULT_COLOR = (60, 120, 230)
 GHOST_OPACITY = 0.45
 GHOST_DELAY_S = 0.12
 """The ghost is computed this long after the last choice (a debounce: an Attach pressed at once cancels it)."""
-FIT_DELAY_S = 0.4
+FIT_DELAY_S = 1.0
 """Port fit is computed this long after the design or its pose last changed."""
+QUIET_POLL_S = 0.02
 FIT_MAX_MODULES = 32
 """Designs larger than this are not checked port by port (each check compiles the whole design)."""
 FIT_CACHE = 8
@@ -107,31 +108,46 @@ def port_options(design: Design, type_name: str, to: PortRef) -> list[tuple[int,
     return [(p, k) for p in t.port_numbers for k in twists]
 
 
-def port_fit(design: Design, to: PortRef, meshes=None, cancelled=lambda: False) -> str | None:
-    """None if some module type of the catalog, by some port at some twist,
-    can be attached at free port ``to`` (Attach's own check); else why not.
+def port_fit(design: Design, to: PortRef, meshes=None, cancelled=lambda: False,
+             first: tuple = ()) -> tuple[str | None, tuple | None]:
+    """(None, (type, its port, twist)) if some module type of the catalog, by
+    some port at some twist, can be attached at free port ``to`` (Attach's
+    own check; the choices in ``first`` are tried first), else (why not, None).
     Types without collision shapes (``robmat_seed``: the paper's literal
     matrices) are left out: Attach cannot check them, so they would make
     every port look usable."""
-    collision = None
+    options = []
     for name in design.catalog.names:
-        if not any(getattr(lk, "collision", None) is not None for lk in design.catalog[name].links):
+        if any(getattr(lk, "collision", None) is not None for lk in design.catalog[name].links):
+            options += [(name, p, k) for p, k in port_options(design, name, to)]
+    have = set(options)
+    options = list(dict.fromkeys([o for o in first if o in have] + options))
+    collision = None
+    for name, p, k in options:
+        if cancelled():
+            return None, None
+        try:
+            attach_checked(design, name, p, to, twist=k, meshes=meshes)
+            return None, (name, p, k)
+        except CollisionError as e:
+            collision = collision or e
+        except EditError:
             continue
-        for p, k in port_options(design, name, to):
-            if cancelled():
-                return None
-            try:
-                attach_checked(design, name, p, to, twist=k, meshes=meshes)
-                return None
-            except CollisionError as e:
-                collision = collision or e
-            except EditError:
-                continue
     if collision is not None:
         text = str(collision)  # Attach's own words: "... would make A and B interpenetrate by ..."
         pair = text.split(" would make ", 1)[-1].split(" interpenetrate", 1)[0]
-        return f"every module type would collide, at each of its ports and twists (e.g. {pair})"
-    return "no module type's connector mates with this port"
+        return f"every module type would collide, at each of its ports and twists (e.g. {pair})", None
+    return "no module type's connector mates with this port", None
+
+
+def _grown(a: Design, b: Design) -> bool:
+    """Whether ``b`` is ``a`` with modules attached: the same modules, connections,
+    joint values and surroundings, and more."""
+    if b.modules[:len(a.modules)] != a.modules or b.connections[:len(a.connections)] != a.connections \
+            or len(b.modules) < len(a.modules) or b.environment != a.environment or b.roots != a.roots:
+        return False
+    values = dict(b.joint_values)
+    return all(values.get(m) == v for m, v in a.joint_values)
 
 
 def _state(design: Design) -> tuple:
@@ -310,7 +326,9 @@ class PortFit:
         self._cond = threading.Condition()
         self._thread: threading.Thread | None = None
         self.applied: tuple | None = None  # the state whose answer the scene shows
-        self.checks = 0  # attach checks run (for benchmarks)
+        self.checks = 0  # ports checked (for tests and benchmarks)
+        self._last: tuple | None = None  # (design, answer) last computed
+        self._witness: dict[PortRef, tuple] = {}  # free port -> the (type, port, twist) that last fitted there
 
     def lookup(self, design: Design) -> dict | None:
         """{free port: why nothing fits} of ``design`` if computed (empty: every port takes one)."""
@@ -376,20 +394,39 @@ class PortFit:
         out: dict = {}
         meshes = self.app.meshes
 
-        def cancelled() -> bool:
+        def cancelled() -> bool:  # asked before each check: waits while the worker has work
+            self._wait_for_quiet(lambda: self._wanted is not design)
             return self._wanted is not design
 
+        recent: list[tuple] = []  # what fitted at the last ports: tried first at the next
+        last = self._last
+        # An attach adds shapes and moves nothing: where nothing fitted, nothing fits now.
+        kept = last[1] if last is not None and _grown(last[0], design) else {}
         for m in design.modules:
             for p in design.free_ports(m.id):
                 ref = PortRef(m.id, p)
-                why = port_fit(design, ref, meshes, cancelled)
+                if ref in kept:
+                    out[ref] = kept[ref]
+                    continue
+                why, fit = port_fit(design, ref, meshes, cancelled, (self._witness.get(ref), *recent))
                 self.checks += 1
                 if cancelled():
                     return None
                 if why is not None:
                     out[ref] = why
+                else:
+                    self._witness[ref] = fit  # after an edit it most likely fits there still: one check
+                    recent = [fit] + [r for r in recent if r != fit][:2]
                 time.sleep(0)  # let the edits' threads run between ports
+        self._last = (design, out)
         return out
+
+    def _wait_for_quiet(self, cancelled) -> None:
+        """Wait while the event worker has work (an edit, a click): this thread
+        would slow it through the GIL (each check is some milliseconds of Python)."""
+        ev = self.app.events
+        while not cancelled() and (getattr(ev, "_busy", False) or getattr(ev, "_queue", None) or getattr(ev, "_jobs", 0)):
+            time.sleep(QUIET_POLL_S)
 
     def _apply_current(self, design: Design, result: dict) -> None:
         if self.app.session.design is design or _state(self.app.session.design) == _state(design):
