@@ -42,6 +42,18 @@ _SVG_TAGS = {"svg", "defs", "marker", "path", "line", "text", "circle", "rect", 
 _GFM_LINKS = re.compile(r"(?i)(https?://|www(?=\.))[-.\w]+|(?<![-.\w+])[-.\w+]+@[-\w]+(?:\.[-\w]+)+")
 
 
+def _ours(tag: str, attrs) -> bool:
+    """Markup of the designer's own that carries attributes (app/_linking.py):
+    the linked views' labels (``<span data-link="L3">``) and doc links."""
+    a = dict(attrs)
+    if tag == "span" and a and set(a) <= {"data-link", "data-joint", "data-links"}:
+        return all(re.fullmatch(r"(?:[LJ]\d+(?: [LJ]\d+)*)?", v or "") for v in a.values())
+    if tag == "a":
+        return bool(re.fullmatch(r"docs/[a-z0-9][a-z0-9_-]*\.md", a.get("href") or "")) and \
+            a.get("target") == "_blank" and a.get("class") == "doc-link"
+    return False
+
+
 class _Tags(HTMLParser):
     def __init__(self):
         super().__init__(convert_charrefs=True)
@@ -75,6 +87,8 @@ def assert_no_markup(markdown: str, where: str) -> str:
     attribute or link it did not mean; return the text a reader sees."""
     p = _parse(_MD.render(markdown))
     for tag, attrs in p.tags:
+        if _ours(tag, attrs):
+            continue
         assert tag in _OUR_TAGS, f"{where}: the page renders a <{tag}> element from {markdown!r}"
         assert not attrs, f"{where}: <{tag} {attrs}> from {markdown!r}"
     text = "".join(p.text)
@@ -86,6 +100,8 @@ def assert_no_markup(markdown: str, where: str) -> str:
 def assert_no_html_markup(html: str, where: str) -> None:
     p = _parse(html)
     for tag, attrs in p.tags:
+        if _ours(tag, attrs) or tag == "style":  # the linked views' marks: CSS of labels and ids (app/_linking.py)
+            continue
         assert tag in _SVG_TAGS, f"{where}: the page's HTML holds a <{tag}> element"
         for k, v in attrs:
             assert not k.startswith("on") and MARK not in k, f"{where}: attribute {k}={v!r} on <{tag}>"

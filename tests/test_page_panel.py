@@ -57,7 +57,8 @@ def test_the_aim_has_a_legend_and_its_non_zero_entries_stand_out():
         page = h.page()
         md = page._aim_md()
         assert "**How to read it**" in md and "port number" in md and "**-1**" in md and "spherical" in md
-        rows = [l for l in md.splitlines() if l.startswith("| **L")]
+        # (row labels carry <span data-link> for the linked views: read as text)
+        rows = [l for l in (re.sub(r"<[^>]*>", "", x) for x in md.splitlines()) if l.startswith("| **L")]
         cells = [c.strip() for r in rows for c in r.strip("|").split("|")[1:-1]]
         assert all(c == "0" or re.fullmatch(r"\*\*-?\d+\*\*", c) for c in cells), cells
         assert any(c != "0" for c in cells)

@@ -29,6 +29,7 @@ from ._events import EventWorker, PageEvent, merge_slider_runs
 from ._explorer import Explorer
 from ._graph_svg import graph_svg
 from ._guard import AccessPolicy, guarded_server
+from ._linking import docs_response, link_docs
 from ._markup import Html, Md, add_markdown, code, esc, show
 from ._panel import ClientPanel
 from ._scene import SceneView
@@ -102,6 +103,7 @@ class DesignerApp:
         self.examples_dir = Path(examples_dir) if examples_dir else None
         self.meshes = meshes or self.session.meshes
         self.access = access or AccessPolicy()
+        self.access.routes = docs_response  # docs/<name>.md, which the page's doc references open
         with guarded_server(self.access):
             self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
         self.access.port = self.server.get_port
@@ -171,7 +173,7 @@ class DesignerApp:
         if name is None:
             return Md("")
         _label, title, notes = self._example_info(name)
-        return Md(f"*{esc(title)}*" + (f" {esc(notes)}" if notes else "") + f" (file {code(name + '.json')})")
+        return link_docs(Md(f"*{esc(title)}*" + (f" {esc(notes)}" if notes else "") + f" (file {code(name + '.json')})"))
 
     def _example_info(self, name: str) -> tuple[str, str, str]:
         """(label, title, notes) of example ``name``, cached by file time."""

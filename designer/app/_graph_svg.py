@@ -23,6 +23,7 @@ import networkx as nx
 
 from ..graph import kinematic_graph
 from ..model import Design, LinkRef
+from ._linking import data_attr
 from ._markup import Html, html_esc
 
 PANEL_WIDTH = 360.0
@@ -34,6 +35,8 @@ ROW = 64.0
 MAX_GAP = 110.0
 """Most horizontal room between neighbours in a layer (px)."""
 FONT = 10.0
+_HIT = 'class="joint-hit" stroke="transparent" stroke-width="9" fill="none" pointer-events="stroke"'
+"""An invisible wide stroke over a joint's line(s), where the pointer finds the joint (and the panel marks it)."""
 CHAR_W = 5.8
 """Estimated width of a character at FONT px (sans-serif), for label placement."""
 
@@ -205,8 +208,9 @@ def graph_svg(design: Design, *, width: float = PANEL_WIDTH, max_nodes: int = 40
         (x1, y1), (x2, y2) = P[u], P[v]
         label = d["label"]
         if u == v:  # a connector from a link to itself: a small loop above it
-            lines.append(f'<circle cx="{x1:.1f}" cy="{y1 - r - 6:.1f}" r="6" fill="none" stroke="#555" '
-                         f'data-joint="{html_esc(label)}"/>')
+            lines.append(f'<g data-joint="{html_esc(label)}"><circle cx="{x1:.1f}" cy="{y1 - r - 6:.1f}" r="6" '
+                         f'fill="none" stroke="#555" data-joint="{html_esc(label)}"/>'
+                         f'<circle cx="{x1:.1f}" cy="{y1 - r - 6:.1f}" r="6" {_HIT}/></g>')
             tx, ty = placer.place(f"{label} c", [(x1 + 24, y1 - r - 8), (x1 - 24, y1 - r - 8)])
             labels.append(_text(tx, ty, f"{label} {d['type']}"))
             continue
@@ -220,6 +224,8 @@ def graph_svg(design: Design, *, width: float = PANEL_WIDTH, max_nodes: int = 40
         off = 8.0 * k  # parallel joints between the same links
         ax, ay = x1 + ux * r + nx_ * off, y1 + uy * r + ny_ * off
         bx, by = x2 - ux * r + nx_ * off, y2 - uy * r + ny_ * off
+        jl = html_esc(label)
+        lines.append(f'<g data-joint="{jl}">')
         if d["type"] == "c":
             for s in (-2.0, 2.0):
                 lines.append(f'<line x1="{ax + nx_ * s:.1f}" y1="{ay + ny_ * s:.1f}" x2="{bx + nx_ * s:.1f}" '
@@ -239,6 +245,8 @@ def graph_svg(design: Design, *, width: float = PANEL_WIDTH, max_nodes: int = 40
             (sx, sy), (tx_, ty_) = ((ax, ay), (bx, by)) if d["source"] == u else ((bx, by), (ax, ay))
             lines.append(f'<line x1="{sx:.1f}" y1="{sy:.1f}" x2="{tx_:.1f}" y2="{ty_:.1f}" stroke="#333" '
                          f'stroke-width="1.5" marker-end="url(#arrow)" data-joint="{html_esc(label)}"/>')
+        # A wide, invisible line over the joint: the pointer finds it (linked views, app/_linking.py).
+        lines.append(f'<line x1="{ax:.1f}" y1="{ay:.1f}" x2="{bx:.1f}" y2="{by:.1f}" {_HIT}/></g>')
         text = f"{label} {d['type']}"
         w = len(text) * CHAR_W / 2 + 4
         cands = []
@@ -249,15 +257,17 @@ def graph_svg(design: Design, *, width: float = PANEL_WIDTH, max_nodes: int = 40
                 reach = abs(nx_) * w + abs(ny_) * (FONT / 2 + 1) + 4
                 cands.append((mx + nx_ * reach * s, my + ny_ * reach * s))
         tx, ty = placer.place(text, cands)
-        labels.append(_text(tx, ty, text, cls="joint-label"))
+        labels.append(f'<g data-joint="{jl}">' + _text(tx, ty, text, cls="joint-label") + "</g>")
     nodes: list[str] = []
     for n, (x, y) in P.items():
         attrs = g.nodes[n]
         fill = "#fde" if attrs["end_effector"] else "#eef"
         tip = html_esc(f"{n}: {attrs['module']} {attrs['link']}")
-        nodes.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="{r}" fill="{fill}" stroke="#224" '
-                     f'data-link="{html_esc(n)}" data-module="{html_esc(attrs["module"])}"><title>{tip}</title></circle>')
-        nodes.append(_text(x, y, n, fill="#000", weight="bold", cls="link-label"))
+        # A node is a group the pointer finds (linked views): hovering highlights the link, a click selects its module.
+        nodes.append(f'<g{data_attr("link", n)}{data_attr("select", attrs["module"])} style="cursor:pointer">'
+                     f'<circle cx="{x:.1f}" cy="{y:.1f}" r="{r}" fill="{fill}" stroke="#224" '
+                     f'data-link="{html_esc(n)}" data-module="{html_esc(attrs["module"])}"><title>{tip}</title></circle>'
+                     + _text(x, y, n, fill="#000", weight="bold", cls="link-label") + "</g>")
     first: dict[str, str] = {}
     for n in sorted(P, key=_num):
         first.setdefault(g.nodes[n]["module"], n)
@@ -274,5 +284,6 @@ def graph_svg(design: Design, *, width: float = PANEL_WIDTH, max_nodes: int = 40
            *lines, *nodes, *labels, "</svg>"]
     legend = ("<p style='font-size:11px'>Links L<i>i</i> (circles, their module in grey); single arrow: internal "
               "joint from -1 to 1 (s spherical, r revolute, p prismatic); double line: connector (c), red numbers "
-              "are the ports. Choose a module below to select it.</p>")
+              "are the ports. Point at a link or joint to see it in the 3-D view (a click keeps it there); click a "
+              "link, or choose a module below, to select its module.</p>")
     return Html("".join(out) + legend)

@@ -112,6 +112,8 @@ class AccessPolicy:
     allowed_origins: frozenset[str] = frozenset()
     port: Callable[[], int] = field(default=lambda: 0, repr=False)
     refusals: int = 0  # how many requests were refused (for tests and logs)
+    routes: Callable[[Request], Response | None] | None = field(default=None, repr=False)
+    """Pages of the designer's own (the docs, app/_linking.py), asked after the check, before viser's files."""
 
     @property
     def cookie_name(self) -> str:
@@ -229,7 +231,9 @@ def _guarded_serve(handler, *args, process_request=None, **kwargs):
         refusal = policy.check(connection, request)
         if refusal is not None:
             return policy.with_security_headers(refusal)
-        response = process_request(connection, request) if process_request is not None else None
+        response = policy.routes(request) if policy.routes is not None else None
+        if response is None and process_request is not None:
+            response = process_request(connection, request)
         return None if response is None else policy.with_security_headers(response)
 
     return websockets.asyncio.server.serve(handler, *args, process_request=check_then_serve, **kwargs)

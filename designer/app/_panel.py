@@ -25,7 +25,8 @@ from ._camera import ViewControls
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._explore_tab import ExploreTab
-from ._markup import Html, Md, add_html, add_markdown, esc, show
+from ._linking import LinkedViews, link_docs
+from ._markup import Html, Md, add_html, add_markdown, esc, html_esc, show
 from ._views import WORST_SAMPLES, aim_markdown, slider_range, worst_case_markdown
 
 AIM_TABLE_MAX_LINKS = 64
@@ -106,6 +107,7 @@ class ClientPanel:
         # The status line: a box of fixed height, so a message appearing moves
         # nothing below it (the title is viser's own, above the panel).
         self.status = add_html(gui, self._status_html(None))
+        self.linking = LinkedViews(self, gui)  # linked views: a hidden field, its script, the panel's marks
         self.undo_btn = gui.add_button("Undo", icon=viser.Icon.ARROW_BACK_UP, color="gray",
                                        hint="Undo the last edit (Ctrl+Z)")
         self.redo_btn = gui.add_button("Redo", icon=viser.Icon.ARROW_FORWARD_UP, color="gray",
@@ -340,7 +342,8 @@ class ClientPanel:
                     if not d.modules else "Ready: click a green port to attach there, or a module to select it.")
         style = ("height:3.9em;overflow-y:auto;font-size:0.85em;line-height:1.3em;padding:0.2em 0.4em;"
                  "border-radius:4px;" + ("background:#fdecea;color:#8a1c12" if error else "background:#f1f3f5"))
-        return Html(f'<div class="designer-status" style="{style}">{"⚠ " if error else ""}') + text + Html("</div>")
+        return (Html(f'<div class="designer-status" style="{style}">{"⚠ " if error else ""}') + link_docs(html_esc(text))
+                + Html("</div>"))
 
     def run(self, fn, done: str | None = None) -> bool:
         try:
@@ -511,6 +514,8 @@ class ClientPanel:
 
     def select(self, sel: Selection | None) -> None:
         with self._lock:
+            if sel is None:
+                self.linking.unpin()
             self.sel = sel or Selection()
             self._show_selection()
 
@@ -558,6 +563,7 @@ class ClientPanel:
                     self._sel_nodes.append(cs.add_mesh_simple(f"{frame}/selected_highlight", *hull,
                                                               color=SELECTED_COLOR, opacity=0.45,
                                                               cast_shadow=False, receive_shadow=False))
+        self.linking.after_selection_marks()  # drawn again (the anchors went) and marked in the panel
 
     # ------------------------------------------------------------ refresh
     def refresh(self, *, structure: bool, only_axes: set[str] | None = None) -> None:
@@ -584,6 +590,7 @@ class ClientPanel:
                 else:  # computed off the edit path; shown when ready (DesignerApp.refresh_derived)
                     self.app.refresh_derived()
                 self._sync_sliders(d)
+                self.linking.structure_changed()
                 self._show_selection()
                 self._expire_status()
                 opts = (NO_MODULE, *(m.id for m in d.modules))
@@ -775,3 +782,4 @@ class ClientPanel:
         with self._lock, self.client.atomic():
             self.posing_tab.left_tab()  # the Joints tab was used
             self._set_slider_values(self.app.session.design, keys=list(keys))
+            self.linking.dragging(keys)

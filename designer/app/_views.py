@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import Design
+from ._linking import data_attr, link_docs
 from ._markup import Html, Md, cell, esc, html_esc
 
 # What the Metrics tab calls each metric (designer.graph.metrics' keys, and the
@@ -58,22 +59,27 @@ def metrics_markdown(m: dict) -> Md:
         rows.append(f"| {cell(name)} | {cell(v)} |")
         if meaning:
             legend.append(f"- *{esc(name)}*: {esc(meaning)}")
-    return Md("\n".join(rows) + "\n\n**What they mean**\n\n" + "\n".join(legend))
+    return link_docs(Md("\n".join(rows) + "\n\n**What they mean**\n\n" + "\n".join(legend)
+                        + "\n\nDefinitions, with the paper's: docs/metrics.md"))
 
 
 def aim_markdown(aim) -> Md:
     """The AIM as the paper prints it, its non-zero entries in bold, then a legend."""
-    head = "| | " + " | ".join(cell(x) for x in aim.joint_labels) + " | type |"
+    # Row and column labels carry data-link / data-joint: the linked views find them (app/_linking.py).
+    head = "| | " + " | ".join(f'<span data-joint="{html_esc(x)}">{cell(x)}</span>' for x in aim.joint_labels) + " | type |"
     sep = "|---" * (len(aim.joint_labels) + 2) + "|"
-    rows = [f"| **{cell(lab)}** | " + " | ".join(f"**{int(v)}**" if v else "0" for v in row) + f" | {cell(t)} |"
+    rows = [f'| <span data-link="{html_esc(lab)}">**{cell(lab)}**</span> | '
+            + " | ".join(f"**{int(v)}**" if v else "0" for v in row) + f" | {cell(t)} |"
             for lab, row, t in zip(aim.link_labels, aim.matrix, aim.link_types)]
     rows.append("| **type** | " + " | ".join(cell(x) for x in aim.joint_types) + " | 0 |")
     legend = ("**How to read it**: a row per link (L1, L2, ...: each module's base link first), a column per "
               "joint (J1, ...). An internal joint's column holds **-1** at the link it starts from and **1** at "
               "the link it moves; a connector's column holds, at each of its two links, the **port number** "
               "where they dock. Last row, the joint type: **s** spherical, **r** revolute, **p** prismatic, "
-              "**c** connector (rigid). Last column, the link's type code from the catalog (such as **P**).")
-    return Md("\n".join([head, sep, *rows]) + "\n\n" + legend)
+              "**c** connector (rigid). Last column, the link's type code from the catalog (such as **P**). "
+              "Point at a row or column to see its link or joint in the 3-D view; a click keeps it there. "
+              "Numbering and the paper's Section 3: docs/design-model.md.")
+    return Md("\n".join([head, sep, *rows]) + "\n\n") + link_docs(Md(legend))
 
 
 def slider_range(limits_deg, value_deg: float, step: float) -> tuple[float, float, float]:
@@ -110,7 +116,9 @@ def physics_markdown(design: Design, summary: dict | None, n_contacts: int, erro
                      f"({summary['gravity_torques'][worst]:+.3f} N m); {verdict}"
                      + (f" ({len(over)} axes over their limit)" if over else ""))
     lines.append(f"**Collisions**: {n_contacts or 'none'}")
-    return Md("\n\n".join(lines))
+    lines.append("How these are computed: docs/physics.md." + (" Point at a bar of the chart to see its joint in "
+                                                                 "the 3-D view." if worst is not None else ""))
+    return link_docs(Md("\n\n".join(lines)))
 
 
 def _ratio_color(r: float) -> str:
@@ -148,9 +156,12 @@ def load_chart_svg(summary: dict | None) -> Html:
     for k, (a, r) in enumerate(items):
         y = 10 + k * (bar + gap)
         w = max(1.0, min(r, top) * scale)
-        rows.append(f'<text x="{left - 4}" y="{y + bar - 3}" text-anchor="end" font-size="11">{html_esc(a)}</text>'
+        # A row is a group the linked views find (app/_linking.py), over a full-width band the pointer meets.
+        rows.append(f'<g{data_attr("axis", a)}><rect class="bar-hit" x="0" y="{y - gap / 2:.0f}" width="{width}" '
+                    f'height="{bar + gap}" fill="transparent"/>'
+                    f'<text x="{left - 4}" y="{y + bar - 3}" text-anchor="end" font-size="11">{html_esc(a)}</text>'
                     f'<rect x="{left}" y="{y}" width="{w:.1f}" height="{bar}" fill="{_ratio_color(r)}"/>'
-                    f'<text x="{left + w + 3:.1f}" y="{y + bar - 3}" font-size="10">{r * 100:.0f}%</text>')
+                    f'<text x="{left + w + 3:.1f}" y="{y + bar - 3}" font-size="10">{r * 100:.0f}%</text></g>')
     x1 = left + scale
     rows.append(f'<line x1="{x1:.1f}" y1="4" x2="{x1:.1f}" y2="{h - 14}" stroke="#444" stroke-dasharray="3,2"/>'
                 f'<text x="{x1:.1f}" y="{h - 2}" text-anchor="middle" font-size="10">100% of the limit</text>')
@@ -181,8 +192,11 @@ def collisions_markdown(design: Design, contacts, unchecked: tuple[str, ...] = (
     if not contacts:
         return Md(f"**Collisions**: none{note}")
     lines = [f"**Collisions**: {len(contacts)} pair{'s' if len(contacts) > 1 else ''} interpenetrate{note}"]
+    labels = design.layout.link_labels
     for c in contacts[:COLLISIONS_SHOWN]:
-        lines.append(f"- {esc(c.describe(design))}")
+        # The pair's link labels, for the linked views (app/_linking.py): pointing at the line highlights them.
+        pair = " ".join(str(labels[r]) for r in (getattr(c, "a", None), getattr(c, "b", None)) if r in labels)
+        lines.append(f'- <span data-links="{html_esc(pair)}">{esc(c.describe(design))}</span>')
     if len(contacts) > COLLISIONS_SHOWN:
         lines.append(f"- ... and {len(contacts) - COLLISIONS_SHOWN} more")
     return Md("\n".join(lines))

@@ -77,7 +77,8 @@ def parse_aim_markdown(md: str) -> PageAim:
     rows = [l for l in md.splitlines() if l.startswith("|")]
     if len(rows) < 3:
         raise LookupError("no AIM table on the page")
-    cells = [[shown_text(c.strip()) for c in _CELL_SPLIT.split(r.strip()[1:-1])] for r in rows]
+    # Labels are wrapped in <span data-link / data-joint> (the linked views): read their text.
+    cells = [[shown_text(_TAG.sub("", c).strip()) for c in _CELL_SPLIT.split(r.strip()[1:-1])] for r in rows]
     head = cells[0][1:-1]
     body = [r for r in cells[2:] if r[0] != "**type**"]
     types_row = next(r for r in cells[2:] if r[0] == "**type**")
@@ -106,6 +107,7 @@ def parse_metrics_markdown(md: str) -> dict[str, str]:
 
 # A table row's cells: split at '|' but not at an escaped '\|'.
 _CELL_SPLIT = re.compile(r"(?<!\\)\|")
+_TAG = re.compile(r"<[^>]*>")
 
 
 class DesignerPage:
