@@ -26,7 +26,8 @@ from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._explore_tab import ExploreTab
 from ._ghost import AttachGhost, PageLabels, port_fit_of
-from ._markup import Html, Md, add_html, add_markdown, esc, show
+from ._linking import LinkedViews, link_docs
+from ._markup import Html, Md, add_html, add_markdown, esc, html_esc, show
 from ._views import WORST_SAMPLES, aim_markdown, slider_range, worst_case_markdown
 
 AIM_TABLE_MAX_LINKS = 64
@@ -108,6 +109,7 @@ class ClientPanel:
         # The status line: a box of fixed height, so a message appearing moves
         # nothing below it (the title is viser's own, above the panel).
         self.status = add_html(gui, self._status_html(None))
+        self.linking = LinkedViews(self, gui)  # linked views: a hidden field, its script, the panel's marks
         self.undo_btn = gui.add_button("Undo", icon=viser.Icon.ARROW_BACK_UP, color="gray",
                                        hint="Undo the last edit (Ctrl+Z)")
         self.redo_btn = gui.add_button("Redo", icon=viser.Icon.ARROW_FORWARD_UP, color="gray",
@@ -356,7 +358,8 @@ class ClientPanel:
                     if not d.modules else "Ready: click a green port to attach there, or a module to select it.")
         style = ("height:3.9em;overflow-y:auto;font-size:0.85em;line-height:1.3em;padding:0.2em 0.4em;"
                  "border-radius:4px;" + ("background:#fdecea;color:#8a1c12" if error else "background:#f1f3f5"))
-        return Html(f'<div class="designer-status" style="{style}">{"⚠ " if error else ""}') + text + Html("</div>")
+        return (Html(f'<div class="designer-status" style="{style}">{"⚠ " if error else ""}') + link_docs(html_esc(text))
+                + Html("</div>"))
 
     def run(self, fn, done: str | None = None) -> bool:
         try:
@@ -528,6 +531,8 @@ class ClientPanel:
 
     def select(self, sel: Selection | None) -> None:
         with self._lock:
+            if sel is None:
+                self.linking.unpin()
             self.sel = sel or Selection()
             self._show_selection()
 
@@ -581,6 +586,7 @@ class ClientPanel:
         named = list(dict.fromkeys(([self.sel.module] if self.sel.module else []) + [p.module for p in self.sel.ports]))
         self._sel_nodes += self.labels.make(d, named)  # names and port numbers, none over another
         self.ghost.update()
+        self.linking.after_selection_marks()  # drawn again (the anchors went) and marked in the panel
 
     # ------------------------------------------------------------ refresh
     def refresh(self, *, structure: bool, only_axes: set[str] | None = None) -> None:
@@ -607,6 +613,7 @@ class ClientPanel:
                 else:  # computed off the edit path; shown when ready (DesignerApp.refresh_derived)
                     self.app.refresh_derived()
                 self._sync_sliders(d)
+                self.linking.structure_changed()
                 self._show_selection()
                 self._expire_status()
                 opts = (NO_MODULE, *(m.id for m in d.modules))
@@ -814,3 +821,4 @@ class ClientPanel:
             self.posing_tab.left_tab()  # the Joints tab was used
             self.ghost.left_tab()
             self._set_slider_values(self.app.session.design, keys=list(keys))
+            self.linking.dragging(keys)
