@@ -3,7 +3,8 @@
     designer same A B                       exit 0 same robot, 1 not (says the first difference), 2 bad input
     designer canonical FILE [-o OUT.json]   the canonical design and its hash
     designer enumerate --types T1[,T2...] --max-modules N [--twists 0|all] [--collision-free]
-                       [--count] [--unrooted] [-o OUT.jsonl]
+                       [--root-types T1[,T2...]] [--count] [--unrooted] [--no-metrics] [-o OUT.jsonl]
+                       [--workers N | --scheduler ADDRESS] [--progress | --no-progress]
     designer search TASK.json [-o results.jsonl] [--top K] [--workers N | --scheduler ADDRESS]
 
 ``register(sub, add)`` is called by ``designer.cli.build_parser``.
@@ -69,42 +70,51 @@ def _count(text: str) -> int:
     return _positive_int(text)
 
 
+def _type_list(text: str | None, what: str, cat, within=None) -> list[str]:
+    names = [t.strip() for t in (text or "").split(",") if t.strip()]
+    if not names:
+        raise DesignerError(f"{what}: give at least one module type")
+    for t in names:
+        if t not in cat:
+            raise DesignerError(f"{what}: unknown module type {t!r} (catalog: {', '.join(cat.names)})")
+        if within is not None and t not in within:
+            raise DesignerError(f"{what}: {t!r} is not one of --types ({', '.join(within)})")
+    return names
+
+
 def cmd_enumerate(a) -> int:
-    from ..explore import enumerate_robots
-    from ..formats import design_document
-    from ..graph import metrics
+    """``designer enumerate``: the command around ``designer.explore._enumerate_run.run_enumeration``."""
+    from ..explore._enumerate_run import EnumerationJob, run_enumeration
 
     cat = _catalog(a.catalog)
-    types = [t.strip() for t in a.types.split(",") if t.strip()]
-    if not types:
-        raise DesignerError("--types: give at least one module type")
-    for t in types:
-        if t not in cat:
-            raise DesignerError(f"--types: unknown module type {t!r} (catalog: {', '.join(cat.names)})")
-    gen = enumerate_robots(cat, types, a.max_modules, twists=a.twists, collision_free=a.collision_free,
-                           rooted=not a.unrooted)
-    t0 = time.perf_counter()
+    types = _type_list(a.types, "--types", cat)
+    roots = _type_list(a.root_types, "--root-types", cat, types) if a.root_types is not None else None
+    job = EnumerationJob(tuple(types), a.max_modules, twists=a.twists, collision_free=a.collision_free,
+                         rooted=not a.unrooted, root_types=tuple(roots) if roots else None, metrics=not a.no_metrics)
+    progress = True if a.progress else (False if a.no_progress else None)
+    res = run_enumeration(cat, job, a.output, count_only=a.count, workers=a.workers, scheduler=a.scheduler,
+                          progress=progress)
+    total = sum(res.counts.values())
+    if res.interrupted:
+        if a.count:
+            print(f"interrupted: counted {total} robots in {res.parts_done} of {res.parts} parts "
+                  f"({res.seconds:.2f} s); nothing written", file=sys.stderr)
+        elif a.output:
+            where = f"{a.output} (merged)" if res.merged else f"{res.parts_dir}/"
+            print(f"interrupted: {res.written} robots written to {where} in {res.parts_done} of {res.parts} parts "
+                  f"({res.seconds:.2f} s); run the same command again to resume", file=sys.stderr)
+        else:
+            print(f"interrupted: 0 robots written (standard output gets every robot, ordered by hash, at the end; "
+                  f"{total} were listed in {res.seconds:.2f} s); use -o FILE to resume after an interruption",
+                  file=sys.stderr)
+        return 130
     if a.count:
-        counts = {str(n): 0 for n in range(1, a.max_modules + 1)}
-        for r in gen:
-            counts[str(r.n_modules)] += 1
-        out = {"counts": counts}
-        print(json.dumps(out))
-        print(f"{sum(counts.values())} robots in {time.perf_counter() - t0:.2f} s", file=sys.stderr)
+        print(json.dumps({"counts": {str(n): c for n, c in sorted(res.counts.items())}}))
+        print(f"{total} robots in {res.seconds:.2f} s", file=sys.stderr)
         return 0
-    f = open(a.output, "w") if a.output else sys.stdout
-    n = 0
-    try:
-        for r in gen:
-            d = r.design(cat)
-            f.write(json.dumps({"hash": r.hash, "modules": r.n_modules, "design": design_document(d),
-                                "metrics": metrics(d)}) + "\n")
-            n += 1
-    finally:
-        if f is not sys.stdout:
-            f.close()
     if a.output:
-        print(f"wrote {n} robots to {a.output} in {time.perf_counter() - t0:.2f} s", file=sys.stderr)
+        resumed = f" ({res.parts_resumed} of {res.parts} parts from an earlier run)" if res.parts_resumed else ""
+        print(f"wrote {res.written} robots to {a.output} in {res.seconds:.2f} s{resumed}", file=sys.stderr)
     return 0
 
 
@@ -154,13 +164,28 @@ def register(sub, add) -> None:
     sp = add("enumerate", cmd_enumerate, "list every non-isomorphic tree assembly of 1 to N modules, each once",
              file=False)
     sp.add_argument("--types", required=True, metavar="T1[,T2...]", help="module types to draw from")
-    sp.add_argument("--max-modules", type=_count, required=True, metavar="N")
+    sp.add_argument("--max-modules", type=_count, required=True, metavar="N",
+                    help="largest robot, in modules (every size from 1 to N is listed)")
     sp.add_argument("--twists", type=_twists, default="all", help="0: only twist 0; all (default): each type's twists")
     sp.add_argument("--collision-free", action="store_true", help="drop assemblies that interpenetrate at home pose")
+    sp.add_argument("--root-types", metavar="T1[,T2...]",
+                    help="types the root (the module welded to the ground) may have, like a task's root_types "
+                         "(default: any of --types)")
     sp.add_argument("--count", action="store_true", help='print only {"counts": {"1": c1, ...}}')
     sp.add_argument("--unrooted", action="store_true",
                     help="count free assemblies (by default the root, the module welded to the ground, is part of the robot)")
-    sp.add_argument("-o", "--output", metavar="OUT.jsonl", help="write the JSON lines here instead of standard output")
+    sp.add_argument("--no-metrics", action="store_true",
+                    help="leave the graph metrics out of each line (they cost about 3 ms a robot)")
+    sp.add_argument("-o", "--output", metavar="OUT.jsonl",
+                    help="write the JSON lines (ordered by hash) here instead of standard output; an interrupted "
+                         "run keeps its finished parts in OUT.jsonl.parts/ and the same command resumes")
+    g = sp.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=_count, metavar="N",
+                   help="split the enumeration into subtrees on N local Dask worker processes (default: this process)")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="split it on a running Dask cluster (tcp://host:8786)")
+    g = sp.add_mutually_exclusive_group()
+    g.add_argument("--progress", action="store_true", help="always show progress (default: on a terminal)")
+    g.add_argument("--no-progress", action="store_true", help="never show progress")
     sp = add("search", cmd_search, "search the enumerated designs for the best robot for a task (on Dask)", file=False)
     sp.add_argument("task", metavar="TASK.json", help="task file (schemas/task.schema.json)")
     sp.add_argument("-o", "--output", default="results.jsonl", metavar="results.jsonl",
