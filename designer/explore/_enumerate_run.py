@@ -326,6 +326,10 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
             res.interrupted = True
         finally:
             bar.close()
+        if res.interrupted and parts is not None:  # what is on disk, whenever the interruption came
+            done = {i: c for i in range(n_parts) if (c := parts.done(i)) is not None}
+            res.parts_done = len(done)
+            res.counts = {n: sum(c.get(n, 0) for c in done.values()) for n in range(1, job.max_modules + 1)}
         res.written = 0 if count_only else sum(res.counts.values())
         if not res.interrupted and parts is not None:
             try:
