@@ -140,3 +140,15 @@ def test_cli_ctrl_c_says_how_many_robots_were_written_and_the_rerun_resumes(tmp_
     assert p.returncode == 0, p.stderr
     assert "parts from an earlier run" in p.stderr
     assert len(lines_of(out)) == 83737
+
+
+def test_a_robots_document_is_its_designs_document():
+    from designer.core import design_document
+    from designer.explore._enumerate_run import robot_document
+
+    from .test_canonical import cube, test_catalog
+
+    for cat, types, n in ((CAT, ["robmat", "tool", "platform"], 2), (CAT, ["robmat", "tool"], 3),
+                          (test_catalog(cube()), ["cube"], 3)):
+        for r in enumerate_robots(cat, types, n):
+            assert robot_document(r, cat) == design_document(r.design(cat)), r

@@ -77,15 +77,48 @@ class EnumerationResult:
 
 def robot_line(r, catalog, with_metrics: bool = True) -> str:
     """One robot's JSON line (``hash`` first, so lines sort as hashes do)."""
-    from ..formats import design_document
-
-    d = r.design(catalog)
-    rec = {"hash": r.hash, "modules": r.n_modules, "design": design_document(d)}
+    rec = {"hash": r.hash, "modules": r.n_modules, "design": robot_document(r, catalog)}
     if with_metrics:
         from ..graph import metrics
 
-        rec["metrics"] = metrics(d)
+        rec["metrics"] = metrics(r.design(catalog))
     return json.dumps(rec)
+
+
+_IDENTITY_ROWS = [[float(i == j) for j in range(4)] for i in range(4)]
+_TYPE_INFO: dict = {}
+
+
+def robot_document(r, catalog) -> dict:
+    """``design_document(r.design(catalog))`` written straight from the
+    labelled tree (no Design built: a fifth of the cost;
+    ``tests/test_enumerate_run.py`` compares the two)."""
+    info = _TYPE_INFO.get(id(catalog))
+    if info is None or info[0] is not catalog:
+        from ..model import builtin_catalog
+        from ..model._catalog import BUILTIN_TYPES
+
+        base = builtin_catalog()
+        info = (catalog, {}, {})
+        for t in catalog.names:
+            mt = catalog[t]
+            info[1][t] = mt.n_axes
+            if t not in BUILTIN_TYPES or mt != base[t]:
+                info[2][t] = mt.model_dump(mode="json")
+        _TYPE_INFO.clear()
+        _TYPE_INFO[id(catalog)] = info
+    _, axes, custom = info
+    ids = [f"m{i + 1}" for i in range(len(r.types))]
+    doc = {"format": "modular-designer/design", "version": 1,
+           "modules": [{"id": i, "type": t} for i, t in zip(ids, r.types)],
+           "connections": [{"a": {"module": ids[a], "port": p}, "b": {"module": ids[b], "port": q}, "twist": k}
+                           for a, p, b, q, k in r.conns],
+           "roots": [{"module": ids[0], "T_world_root": [list(row) for row in _IDENTITY_ROWS]}],
+           "joint_values": {i: [0.0] * axes[t] for i, t in zip(ids, r.types) if axes[t]}}
+    own = [custom[t] for t in sorted(set(r.types)) if t in custom]
+    if own:
+        doc["catalog"] = own
+    return doc
 
 
 _RUNS: dict = {}
