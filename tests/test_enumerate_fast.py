@@ -96,3 +96,21 @@ def test_the_subtrees_hold_every_robot_once(case, wide):
     assert len(got) == len(want) == len({r.hash for r in got})
     assert sorted(got, key=lambda r: r.hash) == sorted(want, key=lambda r: r.hash)
     assert all(len(k[0]) < n for k in keys) or n == 1  # every cut tree has children to list
+
+
+def test_the_searchs_candidates_are_the_general_constructions_robots():
+    from pathlib import Path
+
+    from designer.explore._search import candidates
+    from designer.explore._task import load_task, task_catalog
+
+    task, source = load_task(Path(__file__).resolve().parent.parent / "examples" / "tasks" / "reach_three.json")
+    cat = task_catalog(task, source)
+    got = [c["hash"] for c in candidates(task, cat)]
+    limits = task.limits
+    want = [r for r in enumerate_robots(cat, list(task.modules), task.size, twists=task.twists,
+                                        root_types=task.root_types,
+                                        max_counts={t: hi for t, (_, hi) in limits.items()}, general=True)
+            if all(r.types.count(t) >= lo for t, (lo, _) in limits.items())]
+    assert len(got) == 1657
+    assert got == [r.hash for r in sorted(want, key=lambda r: (len(r.types), r.hash))]
