@@ -74,19 +74,43 @@ def bench_four():
         load_after=load())
 
 
+def _worker_cpu(cluster) -> float:
+    return sum(cluster.client.run(time.process_time).values())
+
+
 def bench_workers():
+    """In this process, then on 1 and 2 local workers. The cluster is started first (its start-up is
+    printed apart) and each worker has listed a few robots (imports done) before the clock runs; CPU
+    seconds are this process's plus the workers'."""
+    from designer.explore._search import _Cluster
+
     jobs = [("counts, robmat all twists", EnumerationJob(("robmat",), 4, twists="all"), True),
             ("lines without metrics, robmat twist 0", EnumerationJob(("robmat",), 4, twists="0", metrics=False), False)]
-    for what, job, count_only in jobs:
-        for workers in (None, 1, 2):
-            with tempfile.TemporaryDirectory() as d:
-                out = None if count_only else Path(d) / "out.jsonl"
-                res, wall, cpu, l0 = timed(lambda: run_enumeration(CAT, job, out, count_only=count_only,
-                                                                   workers=workers, progress=False))
-                total = sum(res.counts.values())
-                row(job=what, max_modules=4, workers=workers or "none (this process)", robots=total,
-                    parts=res.parts, seconds=round(wall, 1), us_per_robot=round(1e6 * wall / total, 2),
-                    load_before=l0, load_after=load())
+    for workers in (None, 1, 2):
+        cluster = None
+        if workers:
+            t0 = time.perf_counter()
+            cluster = _Cluster(workers, None)
+            start = time.perf_counter() - t0
+            run_enumeration(CAT, EnumerationJob(("robmat",), 2, metrics=False), count_only=True, cluster=cluster,
+                            progress=False)
+            row(cluster_start_seconds=round(start, 1), workers=workers, load=load())
+        try:
+            for what, job, count_only in jobs:
+                with tempfile.TemporaryDirectory() as d:
+                    out = None if count_only else Path(d) / "out.jsonl"
+                    w0 = _worker_cpu(cluster) if cluster else 0.0
+                    res, wall, cpu, l0 = timed(lambda: run_enumeration(CAT, job, out, count_only=count_only,
+                                                                       cluster=cluster, progress=False))
+                    wcpu = (_worker_cpu(cluster) - w0) if cluster else 0.0
+                    total = sum(res.counts.values())
+                    row(job=what, max_modules=4, workers=workers or "none (this process)", robots=total,
+                        parts=res.parts, seconds=round(wall, 1), us_per_robot=round(1e6 * wall / total, 2),
+                        cpu_seconds_here=round(cpu, 1), cpu_seconds_workers=round(wcpu, 1), load_before=l0,
+                        load_after=load())
+        finally:
+            if cluster is not None:
+                cluster.close()
 
 
 if __name__ == "__main__":

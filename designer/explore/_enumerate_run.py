@@ -286,13 +286,14 @@ class _Bar:
 
 def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = None, *, count_only: bool = False,
                     workers: int | None = None, scheduler: str | None = None, progress: bool | None = None,
-                    stream: TextIO | None = None,
-                    on_part: Callable[[int, int], None] | None = None) -> EnumerationResult:
+                    stream: TextIO | None = None, on_part: Callable[[int, int], None] | None = None,
+                    cluster=None) -> EnumerationResult:
     """Run ``job`` (see the module doc): counts only, or every robot's line
     into ``output`` (or ``stream``, default standard output), ordered by
     hash. Ctrl-C stops it: the result says ``interrupted`` and how many
     robots the finished parts hold; with an output file the same call
-    resumes. ``on_part(done, total)`` is called after each part."""
+    resumes. ``on_part(done, total)`` is called after each part; ``cluster``
+    (the search's ``_Cluster``, left running) stands for workers/scheduler."""
     t0 = time.perf_counter()
     run = job.run(catalog)
     above, keys = plan(run)
@@ -350,11 +351,11 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
             # makes the running estimate fair. The output is merged by hash, so the order changes nothing.
             rest = [i for i in todo if i]
             random.Random(0).shuffle(rest)
-            if workers is None and scheduler is None:
+            if workers is None and scheduler is None and cluster is None:
                 for i in rest:
                     finished(i, *run_part((catalog, job), groups[i - 1], count_only))
             elif rest:
-                _on_dask(catalog, job, groups, rest, count_only, workers, scheduler, finished)
+                _on_dask(catalog, job, groups, rest, count_only, workers, scheduler, finished, cluster)
         except KeyboardInterrupt:
             res.interrupted = True
         finally:
@@ -390,16 +391,16 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
     return res
 
 
-def _on_dask(catalog, job, groups, todo, count_only, workers, scheduler, finished):
+def _on_dask(catalog, job, groups, todo, count_only, workers, scheduler, finished, given=None):
     from dask.distributed import as_completed
 
     from ._search import _Cluster
 
-    cluster = _Cluster(workers, scheduler)
+    cluster = given or _Cluster(workers, scheduler)
     futures = []
     try:
         client = cluster.client
-        data = cluster.scattered((catalog, job))
+        [data] = client.scatter([(catalog, job)], broadcast=True, hash=False)
         it = iter(todo)
         index = {}
 
@@ -422,4 +423,5 @@ def _on_dask(catalog, job, groups, todo, count_only, workers, scheduler, finishe
             f.cancel()
         raise
     finally:
-        cluster.close()
+        if given is None:
+            cluster.close()
