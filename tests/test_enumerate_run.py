@@ -152,3 +152,10 @@ def test_a_robots_document_is_its_designs_document():
                           (test_catalog(cube()), ["cube"], 3)):
         for r in enumerate_robots(cat, types, n):
             assert robot_document(r, cat) == design_document(r.design(cat)), r
+
+
+def test_a_scheduler_out_of_reach_is_named_and_leaves_nothing(tmp_path):
+    p = cli("enumerate", "--types", "robmat", "--max-modules", "2", "-o", tmp_path / "r.jsonl", "--scheduler",
+            "tcp://127.0.0.1:9")
+    assert p.returncode == 2 and "--scheduler tcp://127.0.0.1:9: cannot reach the Dask scheduler" in p.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -305,12 +305,14 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
     show = progress if progress is not None else sys.stderr.isatty()
     parts = None
     tmp = None
+    fresh = False
     if not count_only:
         if output is not None:
             output = Path(output)
             folder = output.with_name(output.name + ".parts")
             identity = {**asdict(job), "catalog": _catalog_digest(catalog, job.types)}
             identity = json.loads(json.dumps(identity))
+            fresh = not folder.exists()
             parts = _Parts(folder, identity, n_parts, keep=True)
         else:
             tmp = tempfile.TemporaryDirectory(prefix="designer-enumerate-")
@@ -339,8 +341,14 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
         if on_part is not None:
             on_part(res.parts_done, n_parts)
 
+    own = None
     try:
         try:
+            rest = [i for i in todo if i]
+            if cluster is None and rest and (workers is not None or scheduler is not None):
+                from ._search import _Cluster
+
+                own = cluster = _Cluster(workers, scheduler)  # first: a scheduler out of reach is refused at once
             if 0 in todo:
                 counts: dict[int, int] = {}
                 for r in above:
@@ -349,17 +357,18 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
                 finished(0, counts, lines)
             # In a shuffled (fixed) order: subtrees differ in size along the cut, and a random sample of them
             # makes the running estimate fair. The output is merged by hash, so the order changes nothing.
-            rest = [i for i in todo if i]
             random.Random(0).shuffle(rest)
-            if workers is None and scheduler is None and cluster is None:
+            if cluster is None:
                 for i in rest:
                     finished(i, *run_part((catalog, job), groups[i - 1], count_only))
             elif rest:
-                _on_dask(catalog, job, groups, rest, count_only, workers, scheduler, finished, cluster)
+                _on_dask(cluster, catalog, job, groups, rest, count_only, finished)
         except KeyboardInterrupt:
             res.interrupted = True
         finally:
             bar.close()
+            if own is not None:
+                own.close()
         if res.interrupted and parts is not None:  # what is on disk, whenever the interruption came
             done = {i: c for i in range(n_parts) if (c := parts.done(i)) is not None}
             res.parts_done = len(done)
@@ -382,6 +391,10 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
                     staged.unlink(missing_ok=True)
         if output is None and not res.merged:
             res.written = 0
+    except Exception:
+        if fresh and parts is not None and not res.computed:
+            parts.remove(n_parts)  # a run refused before any part (a scheduler out of reach): nothing left behind
+        raise
     finally:
         if parts is not None:
             parts.release()
@@ -391,12 +404,9 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
     return res
 
 
-def _on_dask(catalog, job, groups, todo, count_only, workers, scheduler, finished, given=None):
+def _on_dask(cluster, catalog, job, groups, todo, count_only, finished):
     from dask.distributed import as_completed
 
-    from ._search import _Cluster
-
-    cluster = given or _Cluster(workers, scheduler)
     futures = []
     try:
         client = cluster.client
@@ -422,6 +432,3 @@ def _on_dask(catalog, job, groups, todo, count_only, workers, scheduler, finishe
         for f in futures:
             f.cancel()
         raise
-    finally:
-        if given is None:
-            cluster.close()
