@@ -405,8 +405,16 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
 
 
 def _on_dask(cluster, catalog, job, groups, todo, count_only, finished):
+    """The parts ``todo`` on the cluster. Ctrl-C only sets a flag that this loop reads every 50 ms: raised
+    inside a Dask call it can leave a traceback from Dask's event loop behind."""
+    import signal
+    import threading
+
     from dask.distributed import as_completed
 
+    stop = threading.Event()
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, lambda *_: stop.set()) if main else None
     futures = []
     try:
         client = cluster.client
@@ -421,14 +429,25 @@ def _on_dask(cluster, catalog, job, groups, todo, count_only, finished):
             return f
 
         queue = as_completed([submit(i) for _, i in zip(range(cluster.n_workers * 2), it)])
-        for fut in queue:
-            counts, lines = fut.result()
-            finished(index[fut.key], counts, lines)
-            fut.release()
-            nxt = next(it, None)
-            if nxt is not None:
-                queue.add(submit(nxt))
+        while not queue.is_empty():
+            if stop.is_set():
+                raise KeyboardInterrupt
+            ready = queue.next_batch(block=False)
+            if not ready:
+                time.sleep(0.05)
+                continue
+            for fut in ready:
+                counts, lines = fut.result()
+                finished(index[fut.key], counts, lines)
+                fut.release()
+                nxt = next(it, None)
+                if nxt is not None:
+                    queue.add(submit(nxt))
+                if stop.is_set():
+                    raise KeyboardInterrupt
     except BaseException:
-        for f in futures:
-            f.cancel()
+        client.cancel(futures)
         raise
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, old)
