@@ -159,3 +159,17 @@ def test_a_scheduler_out_of_reach_is_named_and_leaves_nothing(tmp_path):
             "tcp://127.0.0.1:9")
     assert p.returncode == 2 and "--scheduler tcp://127.0.0.1:9: cannot reach the Dask scheduler" in p.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_on_dask_workers_stops_after_the_part_at_hand(tmp_path):
+    out = tmp_path / "r.jsonl"
+
+    def ctrl_c(done, total):
+        if done == 2:
+            os.kill(os.getpid(), signal.SIGINT)  # as a terminal's Ctrl-C: the loop's handler takes it
+
+    res = run_enumeration(CAT, JOB, out, workers=1, progress=False, on_part=ctrl_c)
+    assert res.interrupted and 2 <= res.parts_done < res.parts and not out.exists()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+    again = run_enumeration(CAT, JOB, out, progress=False)
+    assert again.parts_resumed == res.parts_done and [json.loads(x)["hash"] for x in lines_of(out)] == serial_hashes(JOB)
