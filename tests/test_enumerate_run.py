@@ -173,3 +173,30 @@ def test_ctrl_c_on_dask_workers_stops_after_the_part_at_hand(tmp_path):
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
     again = run_enumeration(CAT, JOB, out, progress=False)
     assert again.parts_resumed == res.parts_done and [json.loads(x)["hash"] for x in lines_of(out)] == serial_hashes(JOB)
+
+
+def test_progress_is_shown_on_a_terminal_by_default(tmp_path):
+    import pty
+
+    master, slave = pty.openpty()
+    try:
+        p = subprocess.run([sys.executable, "-m", "designer.cli", "enumerate", "--types", "robmat", "--max-modules",
+                            "3", "--twists", "0", "--count"], stdout=subprocess.PIPE, stderr=slave, text=True,
+                           env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=300)
+        os.close(slave)
+        seen = b""
+        while True:
+            try:
+                chunk = os.read(master, 65536)
+            except OSError:
+                break
+            if not chunk:
+                break
+            seen += chunk
+    finally:
+        os.close(master)
+    assert p.returncode == 0 and json.loads(p.stdout) == {"counts": {"1": 1, "2": 36, "3": 1620}}
+    text = seen.decode(errors="replace")
+    assert "enumerating" in text and "1,657 robots" in text
+    q = cli("enumerate", "--types", "robmat", "--max-modules", "3", "--twists", "0", "--count")  # not a terminal
+    assert "enumerating" not in q.stderr

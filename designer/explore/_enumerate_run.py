@@ -256,10 +256,14 @@ class _Bar:
         self.total = total
         self.done = dict(done)  # part -> robots
         if show:
+            import shutil
+
             from tqdm import tqdm
 
+            # A terminal that reports a size of 0 x 0 (a fresh pty) gets 80 x 24 instead of no bar at all.
+            size = shutil.get_terminal_size()
             self.bar = tqdm(total=total, initial=len(done), unit="part", file=sys.stderr, desc="enumerating",
-                            dynamic_ncols=True)
+                            ncols=size.columns, nrows=size.lines)
             self._post()
 
     def estimate(self) -> int | None:
