@@ -21,7 +21,18 @@ Columns: file size, ``load`` (parse + checks + the Design), ``validate``
 runs), and the outcome (modules loaded, or the start of the refusal).
 Figures are printed, not asserted.
 
+``--commands`` times, instead, what ``designer aim``, ``validate`` and
+``check`` do at the stored pose on the designs of issue 24 (``chain 400``,
+``chain 1500``, ``isolated 4096``: a chain of robmat modules, and the
+module limit of unconnected ones, piled at the origin as the file leaves
+them or spread on a grid), in this process (after the imports and
+numba's start, which every command pays once: about 1-3 s on this machine)
+and, with ``--wall``, as the command in a fresh process (``aim``'s text
+going to /dev/null): columns load, aim (the text, streamed to a null
+sink), validate (the mesh check and metrics), check (``check_report``).
+
 Usage: python bench/bench_load_files.py [--cases tree,chain] [--repeat 3]
+       python bench/bench_load_files.py --commands [--wall] [--cases chain1500,isolated4096]
 """
 
 from __future__ import annotations
@@ -142,6 +153,70 @@ CASES = {
 }
 
 
+def spread(n: int, step: float = 0.5) -> bytes:
+    """n unconnected robmat modules, each a root on a square grid ``step`` apart."""
+    k = int(np.ceil(np.sqrt(n)))
+    roots = [{"module": f"m{i + 1}", "T_world_root": [[1.0, 0.0, 0.0, step * (i % k)], [0.0, 1.0, 0.0, step * (i // k)],
+                                                        [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]]} for i in range(n)]
+    return doc(({"id": f"m{i + 1}", "type": "robmat"} for i in range(n)), (), roots)
+
+
+COMMAND_CASES = {
+    "chain400": ("chain 400", lambda: chain(400)),
+    "chain1500": ("chain 1500", lambda: chain(1500)),
+    "isolated4096": ("isolated 4096 (all at the origin)", lambda: unconnected(4096)),
+    "spread4096": ("isolated 4096 (0.5 m apart)", lambda: spread(4096)),
+}
+
+
+class _Null:
+    def write(self, s):
+        return len(s)
+
+
+def commands(cases: list[str], wall: bool) -> None:
+    import os
+    import subprocess
+    import tempfile
+
+    from designer.cli._common import _meshes
+    from designer.cli._physics import check_report
+    from designer.graph import build_aim
+
+    meshes = _meshes(None)
+    load(chain(3), "warm-up")  # numba's start and the first compiles are not the design's
+    check_report(load(chain(3), "warm-up"), meshes=meshes)
+    print("| design | load [s] | aim [s] | validate [s] | check [s] |" + (" wall: aim / validate / check [s] |" if wall else ""))
+    print("|---|---:|---:|---:|---:|" + ("---:|" if wall else ""))
+    for key in cases:
+        name, make = COMMAND_CASES[key]
+        data = make()
+        t_load, d = timed(lambda: load(data, name))
+        t_aim, _ = timed(lambda: build_aim(load(data, name)).write_text(_Null()))
+
+        def validate():
+            dd = load(data, name)
+            meshes.check_types([dd.catalog[t] for t in sorted({m.type for m in dd.modules})])
+            return metrics(dd, pattern_budget=0)
+
+        t_val, _ = timed(validate)
+        t_chk, _ = timed(lambda: check_report(load(data, name), meshes=meshes))
+        row = f"| {name} | {t_load:.3f} | {t_aim:.3f} | {t_val:.3f} | {t_chk:.3f} |"
+        if wall:
+            with tempfile.TemporaryDirectory() as tmp:
+                path = os.path.join(tmp, f"{key}.json")
+                with open(path, "wb") as f:
+                    f.write(data)
+                walls = []
+                for cmd in ("aim", "validate", "check"):
+                    t0 = time.perf_counter()
+                    subprocess.run([sys.executable, "-m", "designer.cli", cmd, path], stdout=subprocess.DEVNULL,
+                                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+                    walls.append(time.perf_counter() - t0)
+            row += " " + " / ".join(f"{w:.2f}" for w in walls) + " |"
+        print(row, flush=True)
+
+
 def timed(fn):
     t0 = time.perf_counter()
     try:
@@ -155,7 +230,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, from {','.join(CASES)}")
     ap.add_argument("--repeat", type=int, default=1, help="best of this many runs")
+    ap.add_argument("--commands", action="store_true", help="time aim / validate / check on issue 24's designs")
+    ap.add_argument("--wall", action="store_true", help="with --commands: also each command in a fresh process")
     a = ap.parse_args()
+    if a.commands:
+        keys = list(COMMAND_CASES) if a.cases == ",".join(CASES) else a.cases.split(",")
+        commands(keys, a.wall)
+        return
     print("| case | file [KB] | load [s] | validate [s] | outcome |")
     print("|---|---:|---:|---:|---|")
     for key in a.cases.split(","):

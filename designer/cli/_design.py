@@ -23,7 +23,8 @@ def cmd_aim(a) -> int:
     if a.json:
         sys.stdout.write(dumps(aim_document(d)))
     else:
-        print(build_aim(d).to_text())
+        build_aim(d).write_text(sys.stdout)  # streamed: the text grows with the square of the design
+        sys.stdout.write("\n")
     return 0
 
 

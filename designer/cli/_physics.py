@@ -10,7 +10,9 @@ Prints one JSON object (other programs read it)::
      "not_checked": [], "pose": {"J1_q1": 0.0, ...}}
 
 Feasible: no collisions (links, floor, obstacles) and every load ratio at
-most 1. Exit status 0 when feasible, 1 when not, 2 on bad input.
+most 1. ``collisions`` lists at most ``physics._collision.MAX_CONTACTS``
+(1000) pairs, those found first, deepest first; ``collisions_truncated``
+says there were more (modules piled at one spot, say). Exit status 0 when feasible, 1 when not, 2 on bad input.
 
 ``--random`` checks a random pose instead (every axis uniform within its
 limits, the axes on loops through joints held), collision-free unless
@@ -39,12 +41,16 @@ def check_report(design, q=None, meshes=None) -> dict:
     poses = model.fk(q)
     cm = collision_model_of(design, meshes)
     contacts = cm.contacts(poses)
-    clearance, pair = cm.min_clearance(poses)
+    if cm.truncated:  # a pile of modules: MAX_CONTACTS pairs found, the clearance is 0 anyway
+        clearance, pair = 0.0, (contacts[0].a, contacts[0].b)
+    else:
+        clearance, pair = cm.min_clearance(poses)
     stat = statics_summary(design, q)
     over = [a for a, r in stat["load_ratio"].items() if r is not None and r > 1.0]
     return {
         "feasible": not contacts and not over,
         "collisions": [c.as_dict(design) for c in contacts],
+        "collisions_truncated": cm.truncated,
         "min_clearance_mm": None if clearance is None else round(clearance * 1000.0, 3),
         "clearance_pair": None if pair is None else [link_dict(design, r) for r in pair],
         "gravity_torques": {a: round(t, 9) for a, t in stat["gravity_torques"].items()},

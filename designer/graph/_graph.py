@@ -30,6 +30,7 @@ Metrics (docs/metrics.md gives the definitions):
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Any
 
 import networkx as nx
@@ -87,16 +88,35 @@ def _simple(g: nx.MultiGraph) -> nx.Graph:
     return s
 
 
+def _bfs_far(adj, start) -> tuple[Any, int, int]:
+    """Breadth-first from ``start``: the farthest vertex, its distance, and
+    how many vertices were reached."""
+    dist = {start: 0}
+    queue = deque([start])
+    far = start
+    while queue:
+        u = queue.popleft()
+        for v in adj[u]:
+            if v not in dist:
+                dist[v] = dist[u] + 1
+                if dist[v] > dist[far]:
+                    far = v
+                queue.append(v)
+    return far, dist[far], len(dist)
+
+
 def _diameter(s: nx.Graph, comp: set) -> int:
     """Graph diameter of one component: two breadth-first sweeps (exact on a
-    tree), all-pairs eccentricity only when the component has cycles."""
+    tree); on a component with cycles, networkx's bounding algorithm
+    (Takes and Kosters: exact, a few sweeps on the graphs designs make,
+    where all-pairs eccentricities took seconds)."""
     if len(comp) < 2:
         return 0
-    sub = nx.Graph(s.subgraph(comp))  # a copy: far faster to walk than a view
-    if sub.number_of_edges() == len(comp) - 1:
-        far = max(nx.single_source_shortest_path_length(sub, next(iter(comp))).items(), key=lambda kv: kv[1])[0]
-        return max(nx.single_source_shortest_path_length(sub, far).values())
-    return nx.diameter(sub)
+    adj = s.adj
+    if sum(len(adj[u]) for u in comp) // 2 == len(comp) - 1:  # a tree
+        far, _, _ = _bfs_far(adj, next(iter(comp)))
+        return _bfs_far(adj, far)[1]
+    return nx.diameter(nx.Graph(s.subgraph(comp)), usebounds=True)
 
 
 def metrics(design: Design, *, pattern_budget: int = 20000) -> dict[str, Any]:
@@ -111,14 +131,16 @@ def metrics(design: Design, *, pattern_budget: int = 20000) -> dict[str, Any]:
     loops = M - N + C
     s = _simple(g)
     root_links = [lay.link_labels[LinkRef(r, 0)] for r, _ in design.roots]
+    roots = set(root_links)
     degree = dict(g.degree())
-    leaves = [n for n in g.nodes if degree[n] <= 1 and n not in root_links]
-    tools = [n for n, d in g.nodes(data=True) if d["end_effector"] and n not in leaves]
-    end_effectors = sorted(set(leaves) | set(tools), key=lambda x: int(x[1:]))
+    leaves = [n for n in g.nodes if degree[n] <= 1 and n not in roots]
+    tools = [n for n, d in g.nodes(data=True) if d["end_effector"]]  # (leaves or not)
+    ee = set(leaves) | set(tools)
+    end_effectors = sorted(ee, key=lambda x: int(x[1:]))
     longest = 0
     for r in root_links:
         dist = nx.single_source_shortest_path_length(s, r)
-        ends = [n for n in dist if n in end_effectors] or list(dist)
+        ends = [n for n in dist if n in ee] or list(dist)
         longest = max(longest, 1 + max(dist[n] for n in ends))
     diameter = max((_diameter(s, comp) for comp in nx.connected_components(s)), default=0)
     from ..model import model_of

@@ -499,10 +499,11 @@ class ModuleType(_Frozen):
 
     # Derived lookups ------------------------------------------------------
     def port(self, number: int) -> PortSpec:
-        for p in self.ports:
-            if p.number == number:
-                return p
-        raise KeyError(number)
+        return self._ports_by_number[number]  # KeyError for a port the type lacks
+
+    @cached_property
+    def _ports_by_number(self) -> dict[int, PortSpec]:
+        return {p.number: p for p in self.ports}
 
     @cached_property
     def port_numbers(self) -> tuple[int, ...]:

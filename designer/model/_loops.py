@@ -116,8 +116,11 @@ def compile_design(design: Design) -> KinematicModel:
     post = {}
     scr = {}
     qix = {}
-    # Axes on the path from each link up to its root, for loop classification.
-    path_axes: dict[int, frozenset] = {}
+    # The axes of the tree edge into each link and its depth: a chord's axes
+    # are those on the tree path between its ends (walked up to their common
+    # ancestor, once per chord; a set per link would cost the depth each).
+    edge_axes: dict[int, tuple[int, ...]] = {}
+    depth: dict[int, int] = {}
     via: dict[int, int] = {}
     root_pose = design.root_poses
     for root_mod, _ in design.roots:
@@ -128,7 +131,8 @@ def compile_design(design: Design) -> KinematicModel:
         post[start] = np.eye(4)
         scr[start] = np.zeros((K_MAX, 6))
         qix[start] = -np.ones(K_MAX, dtype=int)
-        path_axes[start] = frozenset()
+        edge_axes[start] = ()
+        depth[start] = 0
         queue = deque([start])
         while queue:
             u = queue.popleft()
@@ -153,14 +157,15 @@ def compile_design(design: Design) -> KinematicModel:
                         S[:k] = -j.twists[::-1]
                         qi[:k] = idx[::-1]
                         pre[v], post[v] = _se3.inv(j.home_matrix), np.eye(4)
-                    path_axes[v] = path_axes[u] | frozenset(idx.tolist())
+                    edge_axes[v] = tuple(idx.tolist())
                 else:
                     c = design.connections[data]
                     near = c.a if _connector_link(design, c.a) == links[u] else c.b
                     pre[v], post[v] = connector_transform(design, data, near.module, near), np.eye(4)
-                    path_axes[v] = path_axes[u]
+                    edge_axes[v] = ()
                     via[v] = data
                 scr[v], qix[v] = S, qi
+                depth[v] = depth[u] + 1
                 order.append(v)
                 queue.append(v)
     if len(order) != n:
@@ -177,7 +182,7 @@ def compile_design(design: Design) -> KinematicModel:
         T_A_B = connector_transform(design, data, c.a.module, c.a)
         assert links[u] == _connector_link(design, c.a)
         rigid = data in rigid_chords
-        axes = () if rigid else tuple(sorted(path_axes[u] ^ path_axes[v]))  # the axes on the path between them
+        axes = () if rigid else _path_axes(u, v, parent_of, depth, edge_axes)  # the axes on the path between them
         chords.append(Chord(data, new_index[u], new_index[v], T_A_B, rigid=rigid, axes=axes))
     return KinematicModel(
         links=link_list,
@@ -194,6 +199,26 @@ def compile_design(design: Design) -> KinematicModel:
         index={l: k for k, l in enumerate(link_list)},
         via=np.array([via.get(i, -1) for i in order], dtype=int),
     )
+
+
+def _path_axes(u: int, v: int, parent_of: dict[int, int], depth: dict[int, int],
+               edge_axes: dict[int, tuple[int, ...]]) -> tuple[int, ...]:
+    """The axes on the tree path between links ``u`` and ``v`` (sorted): those
+    of the edges from each up to their common ancestor (or to their roots,
+    if they hang from different roots)."""
+    axes: set[int] = set()
+    while u != v and u >= 0 and v >= 0:
+        if depth[u] >= depth[v]:
+            axes.update(edge_axes[u])
+            u = parent_of[u]
+        else:
+            axes.update(edge_axes[v])
+            v = parent_of[v]
+    for w in (u, v):  # different trees: the rest of each path up to its root
+        while w >= 0 and u != v:
+            axes.update(edge_axes[w])
+            w = parent_of[w]
+    return tuple(sorted(axes))
 
 
 def model_of(design: Design) -> KinematicModel:

@@ -394,6 +394,12 @@ def excluded_pairs(design: Design, model=None) -> set[tuple[int, int]]:
     return excluded | _joints_apart_pairs(design, model)
 
 
+MAX_CONTACTS = 1000
+"""Interpenetrating pairs a full collision query looks for at most
+(``CollisionModel.truncated`` says it stopped there): a design is infeasible
+with the first, and a pile of N modules at one spot has about N^2 / 2."""
+
+
 class CollisionModel:
     """A design's collision shapes in one broadphase structure (structure only;
     poses are given per query). Safe to share between threads."""
@@ -480,6 +486,7 @@ class CollisionModel:
         self._lock = threading.Lock()
         self._last = np.full((model.n_links, 4, 4), np.nan)
         self._cache: dict[tuple[int, int], float] | None = None  # pair -> deepest contact at self._last
+        self.truncated = False  # the last contacts() stopped at MAX_CONTACTS pairs
         self._manager = fcl.DynamicAABBTreeCollisionManager()
         if objects:
             self._manager.registerObjects(objects)
@@ -593,13 +600,20 @@ class CollisionModel:
         past one joint), only the pairs across the moved and unmoved sets can
         have changed. Those are found by colliding the smaller set (in a small
         broadphase tree of its own) against the design's tree, and the other
-        pairs keep their last result. Anything else is a full query."""
+        pairs keep their last result. Anything else is a full query.
+
+        A full query stops once ``MAX_CONTACTS`` pairs interpenetrate (a
+        pile of modules at one spot has a number of pairs that grows with
+        the square of the design): ``truncated`` then says the list holds
+        those found first, and the next query is a full one again."""
         if not self._objects:
+            self.truncated = False
             return []
         poses = np.asarray(poses, dtype=float)
         assert poses.shape == (self.n_links, 4, 4), f"expected ({self.n_links}, 4, 4) link poses, got {poses.shape}"
         with self._lock:
-            moved = self._rigidly_moved(poses)
+            moved = None if self.truncated else self._rigidly_moved(poses)
+            self.truncated = False
             if moved is None:
                 self._cache = self._full_query(poses)
             elif moved.any():
@@ -625,9 +639,12 @@ class CollisionModel:
         delta = poses[idx] @ inv  # the motion of each moved link, in the world
         return moved if np.all(np.abs(delta - delta[0]) <= 1e-9) else None
 
-    def _collect(self, deepest: dict, keep=None):
+    def _collect(self, deepest: dict, keep=None, cap: int | None = None):
         """A broadphase callback that records each checked pair's deepest
-        contact in ``deepest`` (pairs for which ``keep(pair)`` holds)."""
+        contact in ``deepest`` (pairs for which ``keep(pair)`` holds); with
+        ``cap``, it stops the query once that many pairs interpenetrate
+        deeper than ``tol.contact`` (and sets ``truncated``)."""
+        deep = [0]
 
         def callback(o1, o2, _data):
             ks = self._touching(o1, o2)
@@ -636,6 +653,12 @@ class CollisionModel:
                 if p is not None and (keep is None or keep(p)):
                     d = self._object_depth(*ks)
                     if d is not None and d > deepest.get(p, -1.0):
+                        if cap is not None and d > tol.contact and deepest.get(p, -1.0) <= tol.contact:
+                            deep[0] += 1
+                            if deep[0] >= cap:
+                                deepest[p] = d
+                                self.truncated = True
+                                return True  # done: enough pairs to report
                         deepest[p] = d
             return False
 
@@ -650,7 +673,7 @@ class CollisionModel:
     def _full_query(self, poses: np.ndarray) -> dict[tuple[int, int], float]:
         deepest: dict[tuple[int, int], float] = {}
         self._set_poses(poses)
-        self._manager.collide(None, self._collect(deepest))
+        self._manager.collide(None, self._collect(deepest, cap=MAX_CONTACTS))
         self._floor_into(deepest, range(self._n_link_objects))
         return deepest
 
