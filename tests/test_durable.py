@@ -72,8 +72,8 @@ def test_a_designer_killed_right_after_an_acknowledged_attach_restores_it(tmp_pa
             deadline = time.monotonic() + 180
             while port is None and time.monotonic() < deadline:
                 line = p.stdout.readline()
-                if m := re.search(r"running at http://127\.0\.0\.1:(\d+)", line):
-                    port = int(m.group(1))
+                if m := re.search(r"running at (http://127\.0\.0\.1:\d+/\S*)", line):
+                    port = m.group(1)  # the address with its token
                 if not line:
                     break
             assert port, "the designer did not start"

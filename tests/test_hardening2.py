@@ -77,7 +77,7 @@ def test_fifos_in_the_examples_do_not_block_serve_and_a_signal_stops_it(tmp_path
     s = _Serve("--examples", str(ex), "--autosave", str(tmp_path / "a.json"))
     try:
         assert s.up.wait(60), "designer serve did not come up with FIFOs in its examples:\n" + "\n".join(s.lines)
-        port = next(int(l.rsplit(":", 1)[1].strip("/ ")) for l in s.lines if "running at" in l)
+        port = next(l.split("running at ", 1)[1].split()[0] for l in s.lines if "running at" in l)  # the URL, token and all
         from designer.testing import ViserTestClient
 
         with ViserTestClient.connect(port, timeout=30) as c:

@@ -208,7 +208,10 @@ def test_serving_beyond_loopback_prints_the_real_address_and_requires_the_token(
                 break
         text = "".join(lines)
         assert f"listening on 0.0.0.0:{port}" in text, text
-        url = next(w for l in lines for w in l.split() if w.startswith(f"http://127.0.0.1:{port}/?token="))
+        # One address, with its token: this machine's name (other machines reach it), else 127.0.0.1.
+        urls = [w for l in lines for w in l.split() if w.startswith("http://")]
+        assert len(urls) == 1 and f":{port}/?token=" in urls[0], text
+        url = urls[0]
         token = url.split("token=")[1]
         assert len(token) >= 24
         with pytest.raises(ConnectionRefused, match="no access token"):

@@ -3,6 +3,7 @@ earlier work and never touches what the designer did not write."""
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -45,7 +46,9 @@ class Served:
             self.lines.append(line.rstrip("\n"))
             if line.startswith("autosave:"):
                 break
-        self.port = next((int(l.rsplit(":", 1)[1].strip("/ ")) for l in self.lines if "running at" in l), None)
+        # "running at http://127.0.0.1:PORT/?token=..." (the token is required on loopback too)
+        self.url = next((m.group(1) for l in self.lines if (m := re.search(r"running at (http://\S+)", l))), None)
+        self.port = int(re.search(r":(\d+)/", self.url).group(1)) if self.url else None
 
     def __enter__(self):
         return self
@@ -75,7 +78,7 @@ def test_bad_serve_options_exit_2_at_once_with_the_reason(args, reason, tmp_path
 def test_port_0_means_any_free_port_and_prints_it(tmp_path):
     with Served("--port", "0", "--autosave", str(tmp_path / "a.json")) as s:
         assert s.port and s.port > 0 and "busy" not in s.text, s.text
-        with ViserTestClient.connect(s.port) as c:
+        with ViserTestClient.connect(s.url) as c:
             c.wait_for(lambda: c.gui_by_label("Attach"))
 
 

@@ -215,8 +215,8 @@ def test_autosave_survives_a_killed_server(tmp_path):
         lines = []
         for line in p.stdout:
             lines.append(line)
-            if "running at" in line:
-                port = int(line.rsplit(":", 1)[1].strip("/\n "))
+            if "running at" in line:  # http://127.0.0.1:PORT/?token=... (required on loopback too)
+                port = line.split("running at ", 1)[1].split()[0]
                 break
         assert port, "".join(lines)
         return p, port, lines

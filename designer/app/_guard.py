@@ -235,10 +235,44 @@ def _guarded_serve(handler, *args, process_request=None, **kwargs):
     return websockets.asyncio.server.serve(handler, *args, process_request=check_then_serve, **kwargs)
 
 
+def _is_viser_banner(objects: tuple) -> bool:
+    """viser's start banner (a rich Panel of its HTTP and websocket addresses,
+    without the token) and its "(viser) Server stopped" line."""
+    from rich.panel import Panel
+
+    return any(isinstance(o, Panel) or (isinstance(o, str) and "Server stopped" in o) for o in objects)
+
+
+def _quiet_viser_banner() -> None:
+    """viser 1.1.1 prints its banner in ``ViserServer.__init__`` and "Server
+    stopped" when it stops, whatever ``verbose`` says; the designer prints
+    its own address (with the token) instead. ``rich.print`` is wrapped so
+    that these two, and only when viser's own code prints them, are dropped;
+    everything else (viser's other messages, anyone else's) is printed."""
+    import sys
+
+    import rich
+
+    real = rich.print
+    if getattr(real, "_designer_quiet", False):
+        return
+
+    def print_(*objects, **kwargs):
+        caller = sys._getframe(1).f_globals.get("__name__", "")
+        if caller.split(".")[0] == "viser" and _is_viser_banner(objects):
+            return None
+        return real(*objects, **kwargs)
+
+    print_._designer_quiet = True  # type: ignore[attr-defined]
+    print_.__wrapped__ = real  # type: ignore[attr-defined]
+    rich.print = print_
+
+
 def _install() -> None:
     global _installed
     if _installed:
         return
+    _quiet_viser_banner()
     from viser.infra import _infra
 
     real = _infra.websockets

@@ -5,9 +5,13 @@ starts and reported in one line (exit status 2): a port out of range, a host
 name that does not resolve or an address this machine does not have, an
 ``--examples`` folder that is not there, an ``--autosave`` path that is a
 directory or a file the designer did not write, a catalog whose meshes
-cannot be read. The server binds loopback unless told otherwise; beyond
-loopback it requires an access token (printed in the address, or given with
-``--token`` / ``MODULAR_DESIGNER_TOKEN``).
+cannot be read. The server binds loopback unless told otherwise, and
+requires an access token on loopback too (like Jupyter): any local user or
+process could otherwise connect and edit. The token is random and printed in
+the one address the designer prints at start, unless given in
+``MODULAR_DESIGNER_TOKEN``, a ``--token-file`` or ``--token`` (which other
+users see in ``ps``); ``--no-token`` turns it off, on loopback only (a
+single-user machine).
 """
 
 from __future__ import annotations
@@ -64,17 +68,57 @@ def check_address(host: str, port: int) -> list[tuple]:
 
 
 def listening_urls(host: str, port: int, token: str | None) -> tuple[str, list[str]]:
-    """A line saying where the server listens, and the addresses to open."""
+    """A line saying where the server listens, and the addresses to open
+    (the first is the one ``serve`` prints: on every address, this
+    machine's name, which other machines can reach)."""
     q = f"?token={token}" if token else ""
     if host in ("0.0.0.0", "::", ""):
         what = "every IPv4 address" if host == "0.0.0.0" else "every address"
         urls = [f"http://127.0.0.1:{port}/{q}"]
         name = socket.gethostname()
         if name and not is_loopback_host(name):
-            urls.append(f"http://{name}:{port}/{q}")
+            urls.insert(0, f"http://{name}:{port}/{q}")
         return f"listening on {host or '::'}:{port} ({what} of this machine)", urls
     shown = f"[{host}]" if ":" in host else host
     return f"listening on {shown}:{port}", [f"http://{shown}:{port}/{q}"]
+
+
+def read_token_file(path: str) -> str:
+    """The token in a file (its first line, without surrounding blanks); DesignerError naming the file if not."""
+    from ..model._files import read_regular
+
+    try:
+        text = read_regular(Path(path).expanduser(), f"--token-file {path}", DesignerError, 4096,
+                            "a token file").decode("utf-8")
+    except UnicodeDecodeError:
+        raise DesignerError(f"--token-file {path}: not UTF-8 text") from None
+    except OSError as e:
+        raise DesignerError(f"--token-file {path}: cannot read it ({e.strerror or e})") from None
+    token = text.strip().splitlines()[0].strip() if text.strip() else ""
+    if not token:
+        raise DesignerError(f"--token-file {path}: the file is empty (write the token on its first line)")
+    return token
+
+
+def choose_token(host: str, token: str | None, token_file: str | None, no_token: bool,
+                 env=os.environ) -> str | None:
+    """The access token the server requires (None: none), from ``--token``,
+    ``--token-file``, ``$MODULAR_DESIGNER_TOKEN`` (in that order), else a
+    random one; ``--no-token`` only on loopback, and alone."""
+    if no_token:
+        if token or token_file:
+            raise DesignerError("--no-token: give either --no-token or a token (--token, --token-file), not both")
+        if not is_loopback_host(host):
+            raise DesignerError(f"--no-token: only for --host 127.0.0.1 (this machine); listening on {host} "
+                                "requires an access token")
+        return None
+    given = token or (read_token_file(token_file) if token_file else None) or env.get(TOKEN_ENV) or None
+    if given is not None and len(given) < 8:
+        where = "--token" if token else "--token-file" if token_file else f"${TOKEN_ENV}"
+        raise DesignerError(f"{where}: use at least 8 characters (or leave it out to get a random one)")
+    if given is not None and any(c.isspace() or ord(c) < 32 for c in given):
+        raise DesignerError("the access token must not hold spaces or control characters")
+    return given or new_token()
 
 
 STOP_GRACE_S = 5.0
@@ -120,13 +164,14 @@ class _Signals:
 def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None = None,
           autosave: str | None = None, catalog_file: str | None = None, examples_dir: str | None = None,
           token: str | None = None, allow_origins: list[str] | None = None, explore_workers: int | None = None,
-          scheduler: str | None = None) -> int:
+          scheduler: str | None = None, token_file: str | None = None, no_token: bool = False) -> int:
     """Start the designer and run until interrupted (SIGINT/SIGTERM)."""
     signals = _Signals()
     try:
         return _serve(signals, host=host, port=port, design_file=design_file, autosave=autosave,
                       catalog_file=catalog_file, examples_dir=examples_dir, token=token, allow_origins=allow_origins,
-                      explore_workers=explore_workers, scheduler=scheduler)
+                      explore_workers=explore_workers, scheduler=scheduler, token_file=token_file,
+                      no_token=no_token)
     except KeyboardInterrupt:
         print("stopped while starting", flush=True)
         return 130
@@ -136,13 +181,10 @@ def serve(*, host: str = "127.0.0.1", port: int = 8080, design_file: str | None 
 
 def _serve(signals: _Signals, *, host: str, port: int, design_file: str | None, autosave: str | None,
            catalog_file: str | None, examples_dir: str | None, token: str | None, allow_origins: list[str] | None,
-           explore_workers: int | None, scheduler: str | None) -> int:
+           explore_workers: int | None, scheduler: str | None, token_file: str | None = None,
+           no_token: bool = False) -> int:
     check_address(host, port)
-    token = token or os.environ.get(TOKEN_ENV) or None
-    if token is not None and len(token) < 8:
-        raise DesignerError("--token: use at least 8 characters (or leave it out to get a random one)")
-    if token is None and not is_loopback_host(host):
-        token = new_token()  # beyond loopback a secret is required
+    token = choose_token(host, token, token_file, no_token)
     origins = []
     for o in allow_origins or []:
         try:
@@ -192,12 +234,11 @@ def _serve(signals: _Signals, *, host: str, port: int, design_file: str | None, 
             if port and real != port:
                 print(f"port {port} is busy; using {real}")
             where, urls = listening_urls(host, real, token)
-            if token is None:
-                print(f"Modular Designer is running at {urls[0]}")
+            # One address, with its token (viser's own banner is not printed: _guard).
+            if is_loopback_host(host):
+                print(f"Modular Designer is running at {urls[0]}" + ("" if token else " (no access token: --no-token)"))
             else:
-                print(f"Modular Designer is {where}; it needs its access token. Open:")
-                for u in urls:
-                    print(f"  {u}")
+                print(f"Modular Designer is running at {urls[0]} ({where})")
             print(f"autosave: {file.path} (earlier versions in {file.history_dir})", flush=True)
             while not signals.stop.wait(0.5):
                 pass

@@ -10,7 +10,8 @@ def cmd_serve(a) -> int:
 
     return serve(host=a.host, port=a.port, design_file=a.design, autosave=a.autosave, catalog_file=a.catalog,
                  examples_dir=a.examples, token=a.token, allow_origins=a.allow_origin,
-                 explore_workers=a.explore_workers, scheduler=a.scheduler)
+                 explore_workers=a.explore_workers, scheduler=a.scheduler, token_file=a.token_file,
+                 no_token=a.no_token)
 
 
 def register(add) -> None:
@@ -19,8 +20,15 @@ def register(add) -> None:
                     help="address to listen on (default 127.0.0.1, this machine only; 0.0.0.0 for every address, "
                          "which requires an access token)")
     sp.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 for any free port)")
-    sp.add_argument("--token", help="access token the page must present (default: none on loopback, a random one "
-                                    "printed at start otherwise; also read from $MODULAR_DESIGNER_TOKEN)")
+    sp.add_argument("--token", help="access token the page must present, at least 8 characters (default: "
+                                    "$MODULAR_DESIGNER_TOKEN, else a random one, printed in the address at start). "
+                                    "Other users of this machine see this option in ps: prefer "
+                                    "$MODULAR_DESIGNER_TOKEN or --token-file")
+    sp.add_argument("--token-file", metavar="FILE", help="read the access token from the first line of FILE "
+                                                         "(not visible in ps, unlike --token)")
+    sp.add_argument("--no-token", action="store_true",
+                    help="require no access token: any user or process of this machine can then open and edit "
+                         "the design. Only with --host 127.0.0.1, on a single-user machine")
     sp.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                     help="also accept pages from this origin, e.g. https://designer.example.com behind a reverse "
                          "proxy (repeatable)")

@@ -13,10 +13,21 @@ metrics, messages. Example::
     with DesignerHarness() as h:          # starts on the embedded default design
         page = h.page()
         page.open_example("fig4_two_chain")
-        page.click_port("m2", 1)
+        page.click_port("m2", 5)           # (the example stands on a floor: m2:1 points into it)
         page.attach("robmat", port=1, twist=0)
         assert page.aim().matrix.shape == (6, 5)
         assert page.metrics()["modules"] == 3
+
+Your own module set: ``DesignerHarness("my_design.json",
+catalog_file="my_types.json", mesh_dirs=["meshes/"])`` (the catalog's
+meshes are found beside it and in the extra folders). ``token=True`` makes
+the designer require a (random) access token, as ``designer serve`` does;
+the harness's pages present it. A designer that already runs::
+
+    h = DesignerHarness.attach("http://127.0.0.1:8080/?token=...")   # as serve printed it
+    page = h.page()
+
+viser's start banner and "(viser) Server stopped" are not printed.
 """
 
 from __future__ import annotations
@@ -546,7 +557,19 @@ class DesignerPage:
     def open_example(self, name: str, *, expect_refusal: bool = False) -> str | None:
         """Open example ``name`` (its file name; the page lists it by its title)."""
         offered = self.client.gui_by_label("Example").props.get("options", ())
-        label = self.harness.app.example_labels().get(name, name)
+        if not self.harness.remote:
+            label = self.harness.app.example_labels().get(name, name)
+        elif name in offered:
+            label = name
+        else:  # a designer elsewhere: its examples listed by title, read from the packaged file of that name
+            import types
+
+            from ..app._app import DesignerApp
+            from ..examples import EXAMPLES_DIR
+
+            label = DesignerApp._example_info(types.SimpleNamespace(examples_dir=EXAMPLES_DIR, _example_titles={}),
+                                              name)[0]
+            label = next((o for o in offered if o == f"{label} ({name})"), label)
         if label not in offered:
             raise LookupError(f"the page offers no example {name!r} (offered: {_some(offered)})")
         self.choose("Example", label)
@@ -762,39 +785,136 @@ def _marks_reached(page: "DesignerPage", mark: int, epoch: int):
 
 
 class DesignerHarness:
-    """Start a designer in-process and connect pages to it."""
+    """Start a designer in-process and connect pages to it, or
+    (:meth:`attach`) connect pages to a running ``designer serve``."""
 
-    def __init__(self, design: Design | None = None, *, autosave: str | Path | None = None, timeout: float = 60.0,
-                 examples_dir: Path | None = None, access=None, session=None):
-        """``access`` (an ``designer.app.AccessPolicy``) sets a token or
-        allowed origins; ``session`` runs the designer on a session of yours."""
-        from ..app import DesignerApp
+    def __init__(self, design: Design | str | Path | None = None, *, autosave: str | Path | None = None,
+                 timeout: float = 60.0, examples_dir: Path | None = None, access=None, session=None,
+                 catalog_file: str | Path | None = None, mesh_dirs=(), token: str | bool | None = None):
+        """``design``: a Design, or a design or AIM file to open (default: the
+        embedded default design). ``catalog_file``: your module types (a
+        catalog file, as ``designer serve --catalog``), their meshes found
+        beside it and in ``mesh_dirs`` (extra folders). ``token``: the
+        access token pages must present (True: a random one; the harness's
+        pages present it themselves); by default none is needed, the
+        designer listening on loopback for the test only. ``access`` (a
+        ``designer.app.AccessPolicy``) sets a token or allowed origins
+        instead; ``session`` runs the designer on a session of yours."""
+        from ..app import AccessPolicy, DesignerApp
+        from ..app._guard import new_token
         from ..examples import EXAMPLES_DIR, default_design
+        from ..formats import load
+        from ..model import DesignerError, default_mesh_library, load_catalog_file
         from ..session import Session
 
+        if token is not None and access is not None:
+            raise ValueError("give either token or access (an AccessPolicy with its token), not both")
+        if token is True:
+            token = new_token()
+        if token is not None:
+            access = AccessPolicy(token=str(token))
+        catalog = None
+        meshes = None
+        if catalog_file is not None or mesh_dirs:
+            meshes = default_mesh_library()
+            if catalog_file is not None:
+                catalog = load_catalog_file(catalog_file)
+                meshes = meshes.with_folder(Path(catalog_file).expanduser().resolve().parent)
+            for folder in mesh_dirs:
+                folder = Path(folder).expanduser().resolve()
+                if not folder.is_dir():
+                    raise DesignerError(f"mesh folder {folder}: no such folder")
+                meshes = meshes.with_folder(folder)
+            if catalog is not None:
+                try:
+                    meshes.check_types(catalog.types())
+                except DesignerError as e:
+                    raise DesignerError(f"{catalog_file}: {e}") from None
+        if isinstance(design, (str, Path)):
+            design = load(Path(design), catalog=catalog)
         self._tmp = tempfile.TemporaryDirectory(prefix="designer-harness-")
         self.autosave = Path(autosave) if autosave else Path(self._tmp.name) / "autosave.json"
-        self.session = session or Session(design if design is not None else default_design(), autosave=self.autosave)
-        self.app = DesignerApp(self.session, host="127.0.0.1", port=0,
-                               examples_dir=examples_dir or EXAMPLES_DIR, access=access)
+        self._session = session or Session(design if design is not None else default_design(), autosave=self.autosave,
+                                           catalog=catalog, meshes=meshes)
+        self._app = DesignerApp(self._session, host="127.0.0.1", port=0,
+                                examples_dir=examples_dir or EXAMPLES_DIR, access=access)
+        self.token = self._app.access.token
+        self._base = None
         self.timeout = timeout
         self._pages: list[DesignerPage] = []
 
+    @classmethod
+    def attach(cls, url: str, token: str | None = None, *, timeout: float = 60.0) -> "DesignerHarness":
+        """Pages on a designer that runs elsewhere (``designer serve``): ``url``
+        as it printed it (``http://127.0.0.1:8080/?token=...``), or without
+        the token and ``token`` beside it. The pages work as on an in-process
+        designer, but the harness cannot look inside it: waiting for the
+        views computed off the edit path is waiting until the page hears
+        nothing for a moment, and ``app``, ``session`` and what needs them
+        (``example_labels``, the mesh instances) raise."""
+        import urllib.parse
+
+        u = urllib.parse.urlsplit(url)
+        if u.scheme not in ("http", "https", "ws", "wss") or not u.hostname:
+            raise ValueError(f"{url!r}: expected the address designer serve printed (http://host:port/?token=...)")
+        q = urllib.parse.parse_qs(u.query)
+        token = token or (q.get("token") or [None])[0]
+        self = cls.__new__(cls)
+        self._tmp = None
+        self.autosave = None
+        self._session = self._app = None
+        self.token = token
+        scheme = {"http": "ws", "https": "wss"}.get(u.scheme, u.scheme)
+        self._base = urllib.parse.urlunsplit((scheme, u.netloc, "/", "", ""))
+        self.timeout = timeout
+        self._pages = []
+        return self
+
+    @property
+    def remote(self) -> bool:
+        """Whether the pages are on a designer running elsewhere (:meth:`attach`)."""
+        return self._base is not None
+
+    def _inside(self, what: str):
+        if self._app is None:
+            raise RuntimeError(f"{what}: the harness is attached to a designer running elsewhere and cannot "
+                               "look inside it (start one with DesignerHarness(...) for that)")
+
+    @property
+    def app(self):
+        self._inside("harness.app")
+        return self._app
+
+    @property
+    def session(self):
+        self._inside("harness.session")
+        return self._session
+
     @property
     def port(self) -> int:
-        return self.app.port
+        if self._base is not None:
+            import urllib.parse
+
+            return urllib.parse.urlsplit(self._base).port or 80
+        return self._app.port
 
     @property
     def url(self) -> str:
-        return f"http://127.0.0.1:{self.port}/"
+        """The page's address (with ``?token=`` when the designer needs one)."""
+        q = f"?token={self.token}" if self.token else ""
+        if self._base is not None:
+            return self._base.replace("ws", "http", 1) + q
+        return f"http://127.0.0.1:{self.port}/{q}"
 
     def page(self, *, token: str | None = None, origin: str | None = None,
              headers: dict[str, str] | None = None) -> DesignerPage:
         """A new browser-like connection with its own selection (``token``:
-        the access token, if the designer needs one; ``origin``: the page
+        the access token, by default the harness's own; ``origin``: the page
         origin a browser would send). A refused connection raises
         ``designer.testing.ConnectionRefused`` with the server's reason."""
-        url = f"ws://127.0.0.1:{self.port}" + (f"/?token={token}" if token else "")
+        token = token or self.token
+        base = self._base or f"ws://127.0.0.1:{self.port}/"
+        url = base.rstrip("/") + (f"/?token={token}" if token else "")
         c = ViserTestClient.connect(url, timeout=self.timeout, origin=origin, headers=headers)
         p = DesignerPage(self, c)
         self._pages.append(p)
@@ -805,7 +925,13 @@ class DesignerHarness:
         what it scheduled after, such as the end of a drag) and the pages
         have received everything the server sent since. (``quiet`` is
         accepted for compatibility and ignored: this waits on markers, not
-        on silence.)"""
+        on silence; attached to a designer elsewhere, it waits until each
+        page has heard nothing for half a second.)"""
+        if self._app is None:
+            for p in [page] if page else self._pages:
+                if not p.client.closed:
+                    p.client.wait_idle(quiet=0.5, timeout=self.timeout)
+            return
         if not self.app.wait_idle(self.timeout, timers=timers):
             raise TimeoutError(f"the designer did not finish handling events within {self.timeout:.0f}s")
         epoch, marks = self.app.mark_streams()
@@ -825,8 +951,10 @@ class DesignerHarness:
         self._closed = True
         for p in self._pages:
             p.client.close()
-        self.app.stop()
-        self._tmp.cleanup()
+        if self._app is not None:
+            self._app.stop()
+        if self._tmp is not None:
+            self._tmp.cleanup()
 
     def __enter__(self) -> "DesignerHarness":
         return self
