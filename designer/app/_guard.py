@@ -40,6 +40,12 @@ there) substitutes a ``serve`` that puts :meth:`AccessPolicy.check` in front
 of viser's own handler. The proxy is installed once and only applies to
 servers created inside :func:`guarded_server`; the pinned viser version and
 ``tests/test_security.py`` keep it honest.
+
+Two more hooks into viser 1.1.1, installed with it: its message consumer
+is replaced by :func:`_guarded_consumer` (a malformed websocket message
+closes that connection with one log line, at most one every 10 s, instead
+of websockets' traceback per connection), and ``rich.print`` skips viser's
+start banner (addresses without the token) and "Server stopped" line.
 """
 
 from __future__ import annotations
@@ -268,12 +274,69 @@ def _quiet_viser_banner() -> None:
     rich.print = print_
 
 
+MALFORMED_LOG_EVERY_S = 10.0
+"""At most one line per this many seconds about malformed websocket messages."""
+
+
+class _MalformedLog:
+    """One line about a malformed websocket message (not viser's traceback
+    per connection), at most every ``MALFORMED_LOG_EVERY_S``, saying how
+    many more there were meanwhile."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.last = -float("inf")
+        self.quiet = 0
+        self.count = 0
+
+    def __call__(self, peer: Any, what: str) -> None:
+        import logging
+        import time
+
+        with self.lock:
+            self.count += 1
+            now = time.monotonic()
+            if now - self.last < MALFORMED_LOG_EVERY_S:
+                self.quiet += 1
+                return
+            more = f" ({self.quiet} more since the last such line)" if self.quiet else ""
+            self.last, self.quiet = now, 0
+        logging.getLogger("designer.app").warning(
+            "designer: closed a connection from %s that sent a malformed message (%s)%s", peer, what, more)
+
+
+malformed_log = _MalformedLog()
+
+
+async def _guarded_consumer(websocket, handle_message, message_class) -> None:
+    """viser's ``_message_consumer`` (receive, deserialize, hand on), but a
+    frame that is not one of viser's messages (a text frame, bytes that are
+    not msgpack, an unknown type, missing fields) closes that connection
+    with one line in the log instead of a traceback from websockets."""
+    while True:
+        raw = await websocket.recv()
+        try:
+            if not isinstance(raw, bytes):
+                raise TypeError("a text frame; viser speaks binary msgpack")
+            message = message_class.deserialize(raw)
+        except Exception as e:  # noqa: BLE001 - whatever the peer sent, it is refused the same way
+            text = " ".join(str(e).split())[:160]
+            malformed_log(getattr(websocket, "remote_address", None), f"{type(e).__name__}: {text}" if text
+                          else type(e).__name__)
+            await websocket.close(1003 if isinstance(raw, str) else 1007, "malformed message")
+            await websocket.recv()  # raises ConnectionClosed: viser's handler ends the connection as usual
+            return
+        handle_message(message)
+
+
 def _install() -> None:
     global _installed
     if _installed:
         return
     _quiet_viser_banner()
     from viser.infra import _infra
+
+    _infra._message_consumer = _guarded_consumer
 
     real = _infra.websockets
     asyncio_proxy = _Proxy(real.asyncio, server=_Proxy(real.asyncio.server, serve=_guarded_serve))
