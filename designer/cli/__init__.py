@@ -25,7 +25,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..model import DesignerError
+from ..model._errors import DesignerError
 from . import _catalog, _design, _explore, _physics, _serve
 
 
@@ -55,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        from ._common import say_if_compiling
+
+        say_if_compiling(args.command)
         return args.fn(args)
     except DesignerError as e:
         print(f"error: {e}", file=sys.stderr)

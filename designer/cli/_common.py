@@ -9,9 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..formats import load
-from ..formats._design_file import _load_json
-from ..model import DesignerError, FileFormatError
+from ..model._errors import DesignerError, FileFormatError
 
 
 def _catalog(catalog_path: str | None):
@@ -36,11 +34,15 @@ def _meshes(catalog_path: str | None):
 
 
 def _load(path: str, catalog_path: str | None = None):
+    from ..formats import load
+
     return load(Path(path), catalog=_catalog(catalog_path))
 
 
 def _with_q(d, path: str):
     """The design at the joint values of a --q file ({axis name: radians})."""
+    from ..formats._design_file import _load_json
+
     data, source = _load_json(Path(path))
     if not isinstance(data, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                              for v in data.values()):
@@ -59,3 +61,28 @@ def _positive_int(text: str) -> int:
     if n < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
     return n
+
+
+# Commands that run the compiled FK kernels (designer/kinematics/_kernels.py) in this process.
+KERNEL_COMMANDS = frozenset({"fk", "check", "workspace", "same", "canonical", "enumerate", "search"})
+
+
+def kernels_cold() -> bool:
+    """Whether numba's cache holds no compiled FK kernel yet, so that the first FK call of this
+    process compiles it (seconds; later processes load it). False when that cannot be told."""
+    import os
+
+    try:
+        from ..kinematics import _kernels
+
+        return not os.path.exists(_kernels.walk._cache._cache_file._index_path)
+    except Exception:  # another numba's internals, or no cache at all: say nothing rather than guess
+        return False
+
+
+def say_if_compiling(command: str, stream=None) -> bool:
+    """Print ``compiling kernels, once`` to stderr when ``command`` is about to compile them."""
+    if command not in KERNEL_COMMANDS or not kernels_cold():
+        return False
+    print("compiling kernels, once (numba; later runs reuse them) ...", file=stream or sys.stderr, flush=True)
+    return True

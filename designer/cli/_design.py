@@ -9,16 +9,14 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from ..formats import aim_document, design_document, design_from_aim_data, dumps
-from ..formats._design_file import _load_json
-from ..graph import build_aim, metrics
-from ..model import DesignerError, FileFormatError
+from ..model._errors import DesignerError, FileFormatError
 from ._common import _catalog, _load, _meshes, _positive_int, _with_q
 
 
 def cmd_aim(a) -> int:
+    from ..formats import aim_document, dumps
+    from ..graph import build_aim
+
     d = _load(a.file, a.catalog)
     if a.json:
         sys.stdout.write(dumps(aim_document(d)))
@@ -28,6 +26,9 @@ def cmd_aim(a) -> int:
 
 
 def cmd_import_aim(a) -> int:
+    from ..formats import design_document, design_from_aim_data, dumps
+    from ..formats._design_file import _load_json
+
     cat = _catalog(a.catalog)
     data, source = _load_json(Path(a.aim))
     if not isinstance(data, dict):
@@ -53,11 +54,15 @@ def cmd_import_aim(a) -> int:
 
 
 def cmd_metrics(a) -> int:
+    from ..graph import metrics
+
     print(json.dumps(metrics(_load(a.file, a.catalog)), indent=2))
     return 0
 
 
 def cmd_validate(a) -> int:
+    from ..graph import metrics
+
     d = _load(a.file, a.catalog)
     try:  # the page would refuse a design whose meshes it cannot read
         library = _meshes(a.catalog)
@@ -72,6 +77,8 @@ def cmd_validate(a) -> int:
 
 
 def cmd_fk(a) -> int:
+    import numpy as np
+
     from ..model import model_of
 
     d = _load(a.file, a.catalog)
@@ -168,6 +175,8 @@ def cmd_export_mjcf(a) -> int:
 
 
 def cmd_workspace(a) -> int:
+    import numpy as np
+
     from ..model import model_of
     from ..motion import sample_workspace, write_ply
 

@@ -13,7 +13,6 @@ import itertools
 from collections import Counter, deque
 from typing import Any, Literal
 
-import networkx as nx
 import numpy as np
 import pydantic
 from pydantic import BaseModel, ConfigDict, Field
@@ -378,6 +377,7 @@ def design_from_bare_aim(doc: AimDocument, A: np.ndarray, source: str, *, module
 
 def _map_links(t: ModuleType, rows: list[int], js, doc, ports_of: list[set[int]], strict_ports: bool):
     """Row index -> link name of type ``t``, or None if the group does not match."""
+    import networkx as nx  # here, not at the top: reading a design file needs no networkx (issue 19)
     from networkx.algorithms.isomorphism import DiGraphMatcher
 
     g = nx.DiGraph()
