@@ -12,6 +12,7 @@ command.
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -44,12 +45,17 @@ def cmd_import_timor(a) -> int:
 def register(sub) -> None:
     """The ``catalog`` command group, added to the CLI's subparsers."""
     p = sub.add_parser("catalog", help="make catalog files (module types)", description="Make catalog files.")
-    cmds = p.add_subparsers(dest="catalog_command", required=True)
+    cmds = p.add_subparsers(dest="catalog_command", required=True, metavar="COMMAND", help="one of:")
     sp = cmds.add_parser("import-timor", help="convert a Timor/CoBRA module set (modules.json) into a catalog file",
                          description="Convert a Timor/CoBRA module set (timor-python's modules.json) into a catalog "
-                                     "file; its meshes are copied beside it (the ones the import makes, under generated/).")
-    sp.add_argument("modules", metavar="modules.json")
-    sp.add_argument("-o", "--output", required=True, metavar="catalog.json")
+                                     "file; its meshes are copied beside it (the ones the import makes, under generated/).",
+                         epilog="example (docs/timor.md: where to get a modules.json):\n"
+                                "  designer catalog import-timor modules.json -o improv/catalog.json --prefix improv_",
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    sp.add_argument("modules", metavar="modules.json", help="the module set: timor-python's modules.json "
+                                                          "(docs/timor.md says where to get one)")
+    sp.add_argument("-o", "--output", required=True, metavar="catalog.json",
+                    help="catalog file to write (its folder is made if absent; the meshes go beside it)")
     sp.add_argument("--mesh-dir", metavar="DIR", help="folder the set's mesh file names are relative to (Timor's "
                                                        "package dir; default: the folder of modules.json)")
     sp.add_argument("--prefix", default="", help="text put before every type name (e.g. improv_)")

@@ -33,10 +33,34 @@ def _meshes(catalog_path: str | None):
     return default_mesh_library([Path(catalog_path).resolve().parent] if catalog_path else [])
 
 
+def resolve_file(text: str) -> Path:
+    """The file a FILE argument names: the path itself when it exists, else an example's file when
+    ``text`` is an example's name (``fig3b_ring``, ``fig3b_ring.json``, ``tasks/reach_three``;
+    ``designer examples`` lists them), else the path (whose reading then says it is missing)."""
+    p = Path(text)
+    if p.exists() or not text or text.startswith(("/", ".", "~")):
+        return p
+    from .._resources import EXAMPLES_DIR
+
+    stem = text[:-5] if text.endswith(".json") else text
+    parts = stem.split("/")
+    if len(parts) == 1 or (len(parts) == 2 and parts[0] == "tasks"):
+        candidate = EXAMPLES_DIR.joinpath(*parts[:-1], f"{parts[-1]}.json")
+        if all(part and part not in (".", "..") for part in parts) and candidate.is_file():
+            return candidate
+    return p
+
+
 def _load(path: str, catalog_path: str | None = None):
     from ..formats import load
 
-    return load(Path(path), catalog=_catalog(catalog_path))
+    p = resolve_file(path)
+    try:
+        return load(p, catalog=_catalog(catalog_path))
+    except FileFormatError as e:
+        if p.exists() or "/" in path:
+            raise
+        raise FileFormatError(f"{e} (nor is it an example's name: designer examples lists them)") from None
 
 
 def _with_q(d, path: str):

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from ..model._errors import DesignerError, FileFormatError
-from ._common import _catalog, _load, _meshes, _positive_int, _with_q
+from ._common import _catalog, _load, _meshes, _positive_int, _with_q, resolve_file
 
 
 def cmd_aim(a) -> int:
@@ -30,7 +30,7 @@ def cmd_import_aim(a) -> int:
     from ..formats._design_file import _load_json
 
     cat = _catalog(a.catalog)
-    data, source = _load_json(Path(a.aim))
+    data, source = _load_json(resolve_file(a.aim))
     if not isinstance(data, dict):
         raise FileFormatError(f"{source}: expected a JSON object")
     if data.get("format") != "modular-designer/aim":
@@ -174,11 +174,23 @@ def cmd_export_mjcf(a) -> int:
     return 0
 
 
+def _samples(text: str) -> int:
+    """--samples: a whole number from 1 to MAX_WORKSPACE_SAMPLES (docs/limits.md), refused before any work."""
+    import argparse
+
+    from ..motion._workspace import MAX_WORKSPACE_SAMPLES
+
+    n = _positive_int(text)
+    if n > MAX_WORKSPACE_SAMPLES:
+        raise argparse.ArgumentTypeError(f"at most {MAX_WORKSPACE_SAMPLES:,} samples (docs/limits.md), got {n:,}")
+    return n
+
+
 def cmd_workspace(a) -> int:
     import numpy as np
 
     from ..model import model_of
-    from ..motion import sample_workspace, write_ply
+    from ..motion._workspace import PlyWriter, sample_workspace
 
     d = _load(a.file, a.catalog)
     model = model_of(d)
@@ -195,7 +207,7 @@ def cmd_workspace(a) -> int:
         link = model.labels.index(ee[-1])
     progress = None
     bar = None
-    if a.samples >= 20000 and sys.stderr.isatty() or a.progress:
+    if a.progress or (a.samples >= 20000 and sys.stderr.isatty() and not a.no_progress):
         from tqdm import tqdm
 
         bar = tqdm(total=a.samples, unit="samples", file=sys.stderr)
@@ -205,19 +217,39 @@ def cmd_workspace(a) -> int:
         from ..physics import collision_model_of
 
         cm = collision_model_of(d, _meshes(a.catalog))
-    ws = sample_workspace(model, link, a.samples, rng=np.random.default_rng(a.seed), q_base=d.q_vector(),
-                          progress=progress, collision_model=cm)
-    if bar is not None:
-        bar.close()
+    ply = PlyWriter(a.output) if a.output else None
+    try:  # the points stream into the PLY file; only the hull's vertices stay in memory
+        ws = sample_workspace(model, link, a.samples, rng=np.random.default_rng(a.seed), q_base=d.q_vector(),
+                              progress=progress, collision_model=cm, keep_points=False,
+                              on_points=None if ply is None else ply.add)
+    except BaseException:
+        if ply is not None:
+            ply.abort()
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
     summary = {"link": model.labels[link], **ws.summary()}
+    summary["collisions"] = _collision_words(d, cm)
     if cm is not None and not ws.n_points:
         print(f"note: at every one of the {ws.n_samples} samples links interpenetrate (each other, the floor or an "
               "obstacle): no collision-free pose was found; --allow-collisions keeps them", file=sys.stderr)
-    if a.output:
-        write_ply(ws.points, a.output)
+    if ply is not None:
+        ply.close()
         summary["ply"] = a.output
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def _collision_words(d, cm) -> str:
+    """What the workspace's points exclude, in words: the floor applies unless --allow-collisions."""
+    if cm is not None:
+        floor = f"the floor (z = {cm.floor_z:g} m)" if cm.floor_z is not None else "no floor (the design has none)"
+        obstacles = len(d.env.obstacles)
+        return (f"dropped (n_colliding): samples at which links interpenetrate each other, {floor} or one of "
+                f"{obstacles} obstacle(s); --allow-collisions keeps them")
+    return ("kept: samples at which links interpenetrate each other, reach below the floor or into an obstacle "
+            "count as reachable (--allow-collisions)")
 
 
 def register(add) -> None:
@@ -225,8 +257,9 @@ def register(add) -> None:
     sp = add("aim", cmd_aim, "print the AIM as the paper prints it, or as AIM JSON")
     sp.add_argument("--json", action="store_true", help="print AIM JSON")
     sp = add("import-aim", cmd_import_aim, "rebuild a design from an AIM JSON file (bare or full)", file=False)
-    sp.add_argument("aim", metavar="AIM.json")
-    sp.add_argument("-o", "--output", required=True, metavar="DESIGN.json")
+    sp.add_argument("aim", metavar="AIM.json", help="AIM JSON file (bare or full), or an example's name")
+    sp.add_argument("-o", "--output", required=True, metavar="DESIGN.json",
+                    help="design file to write (its folder is made if absent)")
     sp.add_argument("--module-type", default=None, metavar="NAME",
                     help="catalog type for a bare AIM's modules; refused if it can form none of them (default: "
                          "robmat where it fits, other types elsewhere)")
@@ -235,19 +268,27 @@ def register(add) -> None:
     sp = add("fk", cmd_fk, "forward kinematics: every link's pose T_world_link as JSON")
     sp.add_argument("--q", metavar="VALUES.json", help="JSON object mapping joint-axis names (J3_q2) to radians")
     sp = add("export-urdf", cmd_export_urdf, "export the design as URDF (loops cut at a connector)")
-    sp.add_argument("-o", "--output", required=True, metavar="OUT.urdf")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT.urdf",
+                    help="URDF file to write (its folder is made if absent; environment.urdf beside it)")
     sp.add_argument("--mesh-dir", help="folder the URDF names for its meshes, copying nothing (default: the meshes "
                                        "are copied into meshes/ beside OUT and named from there)")
     sp = add("export-mjcf", cmd_export_mjcf, "export the design as MJCF for MuJoCo (loops kept as weld equalities)")
-    sp.add_argument("-o", "--output", required=True, metavar="OUT.xml")
+    sp.add_argument("-o", "--output", required=True, metavar="OUT.xml",
+                    help="MJCF file to write (its folder is made if absent)")
     sp.add_argument("--mesh-dir", help="folder the MJCF names for its meshes, copying nothing (default: the meshes "
                                        "are copied into meshes/ beside OUT and named from there)")
     sp = add("workspace", cmd_workspace, "sample the reachable positions of an end-effector")
-    sp.add_argument("--samples", type=_positive_int, required=True)
+    sp.add_argument("--samples", type=_samples, required=True, metavar="N",
+                    help="joint-space samples to draw, uniform within the limits (1 to 10,000,000; memory stays "
+                         "bounded whatever N)")
     sp.add_argument("--tool", metavar="LINK", help="link label (default: the last end-effector)")
-    sp.add_argument("-o", "--output", metavar="cloud.ply")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--progress", action="store_true", help="always show a progress bar")
+    sp.add_argument("-o", "--output", metavar="cloud.ply", help="also write the reachable points as an ASCII PLY "
+                                                                "point cloud (written as they come)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the sampling (default 0: the same points each run)")
+    bars = sp.add_mutually_exclusive_group()
+    bars.add_argument("--progress", action="store_true", help="always show a progress bar (default: on a terminal "
+                                                             "from 20,000 samples)")
+    bars.add_argument("--no-progress", action="store_true", help="never show a progress bar")
     which = sp.add_mutually_exclusive_group()
     which.add_argument("--collision-free", action="store_true",
                        help="drop samples at which links interpenetrate, reported as n_colliding (the default)")

@@ -154,7 +154,8 @@ def register(sub, add) -> None:
     sp = add("enumerate", cmd_enumerate, "list every non-isomorphic tree assembly of 1 to N modules, each once",
              file=False)
     sp.add_argument("--types", required=True, metavar="T1[,T2...]", help="module types to draw from")
-    sp.add_argument("--max-modules", type=_count, required=True, metavar="N")
+    sp.add_argument("--max-modules", type=_count, required=True, metavar="N",
+                    help="largest robot to list, in modules (every size from 1 to N)")
     sp.add_argument("--twists", type=_twists, default="all", help="0: only twist 0; all (default): each type's twists")
     sp.add_argument("--collision-free", action="store_true", help="drop assemblies that interpenetrate at home pose")
     sp.add_argument("--count", action="store_true", help='print only {"counts": {"1": c1, ...}}')

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from ._common import _positive_int
+from ._common import _positive_int, resolve_file
 
 
 def cmd_serve(a) -> int:
     from ..app import serve
 
-    return serve(host=a.host, port=a.port, design_file=a.design, autosave=a.autosave, catalog_file=a.catalog,
+    return serve(host=a.host, port=a.port, design_file=str(resolve_file(a.design)) if a.design else None, autosave=a.autosave, catalog_file=a.catalog,
                  examples_dir=a.examples, token=a.token, allow_origins=a.allow_origin,
                  explore_workers=a.explore_workers, scheduler=a.scheduler)
 

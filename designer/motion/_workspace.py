@@ -29,6 +29,13 @@ at which links interpenetrate are dropped and counted in ``n_colliding``.
 The hull volume uses ``trimesh`` (which needs scipy for the convex hull);
 degenerate point sets (a point, a curve, a flat patch) have volume 0.
 
+Memory stays bounded whatever the count (issue 25): the samples go through
+in batches, the bounding box is kept as it goes, and with
+``keep_points=False`` only the vertices of the convex hull so far are kept
+(a point inside the hull cannot change it), so ``points`` then holds those
+vertices and ``n_points`` counts every reachable sample; ``on_points`` sees
+each batch's points, e.g. to stream them into a PLY file (:class:`PlyWriter`).
+
 ``random_pose`` draws one pose the same way (loop axes held), refusing
 draws at which links interpenetrate until one is free, at most
 ``MAX_DRAWS``: the page's Random pose and ``designer check --random``.
@@ -50,7 +57,7 @@ from ..model import EditError
 if TYPE_CHECKING:
     from ..model import Design
 
-__all__ = ["NoFreePoseError", "RandomPose", "Workspace", "convex_hull_volume", "random_pose", "sample_workspace",
+__all__ = ["MAX_WORKSPACE_SAMPLES", "NoFreePoseError", "PlyWriter", "RandomPose", "Workspace", "convex_hull_volume", "random_pose", "sample_workspace",
            "write_ply"]
 
 
@@ -70,10 +77,11 @@ class Workspace:
     n_rejected: int = 0  # samples dropped because a loop would not close
     n_colliding: int | None = None  # samples dropped because links interpenetrate (None: not checked)
     q_samples: np.ndarray | None = field(default=None, repr=False)  # (n, n_axes) joint values of the points
+    n_reached: int | None = None  # reachable samples when ``points`` holds only hull vertices (keep_points=False)
 
     @property
     def n_points(self) -> int:
-        return int(self.points.shape[0])
+        return int(self.points.shape[0]) if self.n_reached is None else int(self.n_reached)
 
     def summary(self) -> dict:
         """JSON-friendly description (plain floats, ints, strings, lists)."""
@@ -116,6 +124,44 @@ def convex_hull_volume(points: np.ndarray) -> float | None:
     return float(abs(hull.volume))
 
 
+# ``designer workspace --samples`` refuses more at once (docs/limits.md): memory stays bounded
+# whatever the count, but at the few thousand collision-checked samples a second of a small design
+# ten million take about an hour.
+MAX_WORKSPACE_SAMPLES = 10_000_000
+
+
+class _HullKeeper:
+    """The points that can still be on the convex hull of everything seen: the hull's vertices,
+    recomputed once more than ``slack`` new points have come. A set qhull cannot wrap (flat, a
+    curve) is kept up to ``cap`` points (its volume is 0 whichever are kept)."""
+
+    def __init__(self, slack: int = 65536, cap: int = 200_000):
+        self.slack, self.cap = slack, cap
+        self.kept = np.zeros((0, 3))
+        self.pending: list[np.ndarray] = []
+        self.n_pending = 0
+
+    def add(self, P: np.ndarray) -> None:
+        if P.shape[0]:
+            self.pending.append(np.asarray(P, dtype=float))
+            self.n_pending += P.shape[0]
+            if self.n_pending > self.slack:
+                self.reduce()
+
+    def reduce(self) -> np.ndarray:
+        pts = np.concatenate([self.kept, *self.pending]) if self.pending else self.kept
+        self.pending, self.n_pending = [], 0
+        if pts.shape[0] > 4:
+            try:
+                from scipy.spatial import ConvexHull
+
+                pts = pts[ConvexHull(pts).vertices]
+            except Exception:  # qhull refuses a (numerically) flat or degenerate set
+                pts = pts[: self.cap]
+        self.kept = pts
+        return pts
+
+
 def _loop_axes(model) -> np.ndarray:
     return np.array(sorted({a for c in model.chords if not c.rigid for a in c.axes}), dtype=int)
 
@@ -132,6 +178,8 @@ def sample_workspace(
     loops: str = "hold",
     keep_q: bool = False,
     collision_model=None,
+    keep_points: bool = True,
+    on_points: Callable[[np.ndarray], None] | None = None,
 ) -> Workspace:
     """Sample the positions the origin of ``link`` (index into ``model.links``) can reach.
 
@@ -147,11 +195,15 @@ def sample_workspace(
         keep_q: also keep the joint values of the points in ``q_samples``.
         collision_model: the design's collision model: drop samples at which
             links interpenetrate (counted in ``n_colliding``).
+        keep_points: keep every point (default); False keeps only the
+            convex hull's vertices, so memory stays bounded (module doc).
+        on_points: called with each batch's (m, 3) reachable points.
     """
     link = _check_link(model, link)
     n_samples = int(n_samples)
     batch = int(batch)
     assert n_samples >= 0 and batch >= 1, "n_samples must be >= 0 and batch >= 1"
+    assert keep_points or not keep_q, "keep_q needs keep_points"
     assert loops in ("hold", "project"), f"loops must be 'hold' or 'project', got {loops!r}"
     q_base = np.zeros(model.n_axes) if q_base is None else _check_q(model, q_base).astype(float)
     assert q_base.shape == (model.n_axes,), f"q_base must be ({model.n_axes},), got {q_base.shape}"
@@ -174,6 +226,9 @@ def sample_workspace(
             axes = np.setdiff1d(axes, loop_axes)
 
     pts, qs = [], []
+    hull = None if keep_points else _HullKeeper()
+    bmin, bmax = np.full(3, np.inf), np.full(3, -np.inf)
+    reached = 0
     rejected = 0
     colliding = 0
     done = 0
@@ -195,16 +250,23 @@ def sample_workspace(
             Q, P = Q[free], poses[free][:, link, :3, 3]
         else:
             P = model.fk(Q)[:, link, :3, 3] if Q.shape[0] else np.zeros((0, 3))
-        pts.append(P)
+        P = np.ascontiguousarray(P)
+        if P.shape[0]:
+            bmin, bmax = np.minimum(bmin, P.min(axis=0)), np.maximum(bmax, P.max(axis=0))
+            reached += P.shape[0]
+            if on_points is not None:
+                on_points(P)
+        if hull is None:
+            pts.append(P)
+        else:
+            hull.add(P)
         if keep_q:
             qs.append(Q)
         done += m
         if progress is not None:
             progress(done, n_samples)
-    points = np.concatenate(pts) if pts else np.zeros((0, 3))
-    if points.shape[0]:
-        bmin, bmax = points.min(axis=0), points.max(axis=0)
-    else:
+    points = (np.concatenate(pts) if pts else np.zeros((0, 3))) if hull is None else hull.reduce()
+    if not reached:
         bmin = bmax = np.full(3, np.nan)
     return Workspace(
         points=points,
@@ -219,6 +281,7 @@ def sample_workspace(
         n_rejected=rejected,
         n_colliding=colliding if collision_model is not None else None,
         q_samples=(np.concatenate(qs) if qs else np.zeros((0, model.n_axes))) if keep_q else None,
+        n_reached=None if hull is None else reached,
     )
 
 
@@ -240,6 +303,40 @@ def write_ply(points: np.ndarray, path: str | Path, *, binary: bool = False) -> 
         else:
             np.savetxt(f, points, fmt="%.17g")
     return path
+
+
+class PlyWriter:
+    """A PLY point cloud written as the points come (ASCII), so that no more than one batch is in
+    memory: the rows go to ``PATH.part`` beside it, and ``close`` writes the header (which needs
+    the count) and the rows into ``path``, then removes the part file. ``abort`` removes it alone."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.part = self.path.with_name(self.path.name + ".part")
+        self._f = open(self.part, "wb")
+        self.n = 0
+
+    def add(self, points: np.ndarray) -> None:
+        points = np.asarray(points, dtype=float)
+        assert points.ndim == 2 and points.shape[1] == 3 and np.all(np.isfinite(points)), "points must be finite (n, 3)"
+        np.savetxt(self._f, points, fmt="%.17g")
+        self.n += points.shape[0]
+
+    def close(self) -> Path:
+        import shutil
+
+        self._f.close()
+        header = (f"ply\nformat ascii 1.0\ncomment modular-designer workspace samples (metres)\n"
+                  f"element vertex {self.n}\nproperty double x\nproperty double y\nproperty double z\nend_header\n")
+        with open(self.path, "wb") as out, open(self.part, "rb") as rows:
+            out.write(header.encode("ascii"))
+            shutil.copyfileobj(rows, out, 1 << 20)
+        self.part.unlink()
+        return self.path
+
+    def abort(self) -> None:
+        self._f.close()
+        self.part.unlink(missing_ok=True)
 
 
 # ------------------------------------------------------------ random poses
