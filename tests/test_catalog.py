@@ -67,7 +67,7 @@ def _good():
         (lambda d: d["ports"][0].update(link="nope"), "", "unknown link"),
         (lambda d: d["joints"][0]["axes"][0].update(w=[0, 0, 2]), "joints.0", "axis 0: w must be a unit vector"),
         (lambda d: d["joints"][0].update(type="r"), "joints.0", "has 1 axes"),
-        (lambda d: d["ports"][1].update(gender="unisex"), "ports.1.gender", "Input should be"),
+        (lambda d: d["ports"][1].update(gender="unisex"), "ports.1.gender", "expected "),
         (lambda d: d["ports"][2].update(T_link_port=[[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),
          "ports.2.T_link_port", "rigid"),
         (lambda d: d["joints"][0].update(home=[[1, 0, 0, "x/2"], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), "", "unknown parameter"),
@@ -102,7 +102,7 @@ def test_user_catalog_adds_type(tmp_path):
 def test_not_json_refused(tmp_path):
     p = tmp_path / "x.json"
     p.write_text("{nope")
-    with pytest.raises(CatalogError, match="not JSON"):
+    with pytest.raises(CatalogError, match="not valid JSON"):
         load_catalog_file(p)
 
 

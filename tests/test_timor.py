@@ -591,7 +591,7 @@ def test_the_builtin_improv_set_is_what_the_importer_makes(tmp_path):
 # ---------------------------------------------------------------- the CLI
 def test_cli_import_timor(tmp_path, capsys):
     out = tmp_path / "set" / "catalog.json"
-    assert main(["catalog", "import-timor", str(SMALL), "-o", str(out)]) == 0
+    assert main(["catalog", "import-timor", str(SMALL), "-o", str(out), "--prefix", ""]) == 0
     io = capsys.readouterr()
     assert f"wrote {out}: 8 module types" in io.out and "ports 1 = w_in, 2 = w_out" in io.out
     assert "skipped: not imported: module 'passive' (ID P)" in io.err and "note: " in io.err
@@ -622,7 +622,7 @@ def test_cli_import_timor(tmp_path, capsys):
     ('{"modules": [{"header": {"ID": "a", "name": "a"}, "bodies": [{"ID": "b"}]}]}', "no module could be imported"),
     ('{"modules": [{"header": {"ID": "a", "name": "a"}, "bodies": [{"ID": "b", "connectors": [{"ID": "c", '
      '"gender": "x"}]}]}]}', "unknown gender 'x'"),
-    ("{nope", "not JSON"),
+    ("{nope", "not valid JSON"),
 ])
 def test_cli_refuses_bad_sets_with_the_reason(tmp_path, capsys, content, message):
     src = tmp_path / "modules.json"

@@ -25,7 +25,8 @@ def cmd_import_timor(a) -> int:
     out = Path(a.output)
     if out.suffix.lower() != ".json":
         raise CatalogError(f"-o {a.output}: the catalog is a JSON file (name it *.json)")
-    res = import_timor(src, mesh_dir=a.mesh_dir, prefix=a.prefix)
+    prefix = a.prefix if a.prefix is not None else set_prefix(src)
+    res = import_timor(src, mesh_dir=a.mesh_dir, prefix=prefix)
     if not res.document["types"]:
         raise CatalogError(f"{src}: no module could be imported" + "".join(f"\n  {s}" for s in res.skipped))
     written = res.write(out)
@@ -34,12 +35,30 @@ def cmd_import_timor(a) -> int:
           + (f" and {len(written)} meshes beside it" if written else ""))
     for t in res.document["types"]:
         ports = ", ".join(f"{n} = {cid}" for n, cid in res.ports[t["name"]].items())
-        print(f"  {t['name']}: {len(t['links'])} links, {len(t['joints'])} joints, ports {ports}")
+        print(f"  {t['name']}: {_count(len(t['links']), 'link')}, {_count(len(t['joints']), 'joint')}, ports {ports}")
+    if a.prefix is None and prefix:
+        print(f"note: every type name starts with {prefix!r}, from the set's folder name {src.resolve().parent.name!r}, "
+              "so that they do not read like AIM labels (L1, base); --prefix P picks another, --prefix '' none",
+              file=sys.stderr)
     for note in res.notes:
         print(f"note: {note}", file=sys.stderr)
     for skip in res.skipped:
         print(f"skipped: {skip}", file=sys.stderr)
     return 0
+
+
+def set_prefix(modules_json: Path) -> str:
+    """The default --prefix: the module set's folder name, lower case, as a word and ``_``
+    (``IMPROV/modules.json`` -> ``improv_``); "" when the folder gives no name."""
+    import re
+
+    name = re.sub(r"[^a-z0-9]+", "_", modules_json.resolve().parent.name.lower()).strip("_")
+    return f"{name}_" if name else ""
+
+
+def _count(n: int, word: str) -> str:
+    """``1 link``, ``0 joints``, ``2 links``."""
+    return f"{n} {word}" + ("" if n == 1 else "s")
 
 
 def register(sub) -> None:
@@ -58,5 +77,6 @@ def register(sub) -> None:
                     help="catalog file to write (its folder is made if absent; the meshes go beside it)")
     sp.add_argument("--mesh-dir", metavar="DIR", help="folder the set's mesh file names are relative to (Timor's "
                                                        "package dir; default: the folder of modules.json)")
-    sp.add_argument("--prefix", default="", help="text put before every type name (e.g. improv_)")
+    sp.add_argument("--prefix", default=None, help="text put before every type name (default: the set's folder name "
+                                                  "and _, e.g. improv_ for IMPROV/modules.json; '' for none)")
     sp.set_defaults(fn=cmd_import_timor)

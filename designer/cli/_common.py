@@ -6,6 +6,7 @@ Every command module imports this one; this one imports none of them.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -68,13 +69,31 @@ def _with_q(d, path: str):
     from ..formats._design_file import _load_json
 
     data, source = _load_json(Path(path))
-    if not isinstance(data, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                             for v in data.values()):
+    if not isinstance(data, dict):
         raise FileFormatError(f"{source}: expected a JSON object mapping joint-axis names to radians")
+    for name, v in data.items():
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            raise FileFormatError(f"{source}: at {name}: expected a number (radians), got {json.dumps(v)[:40]}")
     try:
         return d.set_joint_values(data)
     except DesignerError as e:
         raise DesignerError(f"{source}: {e}") from None
+
+
+SCHEDULER_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss")
+
+
+def scheduler_address(text: str) -> str:
+    """--scheduler: a Dask scheduler's address, ``[tcp|tls|ucx|ws|wss://]HOST:PORT``, checked when
+    the command line is read (before, ``serve --scheduler nonsense`` started as if it were one)."""
+    import re
+
+    m = re.fullmatch(r"(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(?P<port>\d{1,5})", text)
+    if m is None or (m["scheme"] or "tcp") not in SCHEDULER_SCHEMES or not 0 < int(m["port"]) < 65536:
+        raise argparse.ArgumentTypeError(f"expected a Dask scheduler's address such as tcp://host:8786 "
+                                         f"(scheme {', '.join(SCHEDULER_SCHEMES)}; a port from 1 to 65535), "
+                                         f"got {text!r}")
+    return text
 
 
 def _positive_int(text: str) -> int:

@@ -34,8 +34,9 @@ def cmd_import_aim(a) -> int:
     if not isinstance(data, dict):
         raise FileFormatError(f"{source}: expected a JSON object")
     if data.get("format") != "modular-designer/aim":
+        fmt = data.get("format")
         raise FileFormatError(f"{source}: at format: expected 'modular-designer/aim' (an AIM JSON file), "
-                              f"got {data.get('format')!r}")
+                              + (f"got {fmt!r}" if fmt is not None else "but the file has no format field"))
     named = a.module_type is not None  # a type the user asked for is used, or the import is refused
     module_type = a.module_type or "robmat"
     d = design_from_aim_data(data, source, module_type=module_type, catalog=cat, strict_module_type=named)
@@ -48,7 +49,10 @@ def cmd_import_aim(a) -> int:
             print(f"note: --module-type {module_type} cannot form every module of {source}; of other types: "
                   f"{', '.join(other[:10])}{f' and {len(other) - 10} more' if len(other) > 10 else ''}",
                   file=sys.stderr)
-    Path(a.output).write_text(dumps(design_document(d)))
+    from ..model._files import OutputFolder
+
+    out = Path(a.output)  # its folder is made if absent, as for every -o (export-urdf, workspace, ...)
+    OutputFolder(out.parent, DesignerError).write_text(out.name, dumps(design_document(d)))
     print(f"wrote {a.output}: {len(d.modules)} modules, {len(d.connections)} connections")
     return 0
 
@@ -118,6 +122,7 @@ def _export_with_meshes(a, export):
     copied: list[Path] = []
     chosen: dict[str, Path] = {}
     if a.mesh_dir:
+        _check_mesh_dir(d, a.mesh_dir, out)
         res, extra = export(d, mesh_dir=a.mesh_dir)
     else:
         library = _meshes(a.catalog)
@@ -139,6 +144,35 @@ def _export_with_meshes(a, export):
         target.write_text(name, text)
         print(f"wrote {out.parent / name} ({what})")
     return d, res
+
+
+def _needed_meshes(d) -> list[str]:
+    """The mesh files an export of ``d`` names: its module types' link meshes and mesh collision
+    shapes, and its obstacles' meshes."""
+    names: set[str] = set()
+    for t in {m.type for m in d.modules}:
+        for link in d.catalog[t].links:
+            if link.mesh:
+                names.add(link.mesh)
+            if isinstance(link.collision, tuple):
+                names.update(s.file for s in link.collision if getattr(s, "type", None) == "mesh")
+    names.update(mesh for _, mesh in d.env.mesh_files)
+    return sorted(names)
+
+
+def _check_mesh_dir(d, mesh_dir: str, out: Path) -> None:
+    """--mesh-dir must name a folder that holds the meshes (a relative one: from the output's
+    folder, as the readers of URDF and MJCF resolve it); else nothing is written."""
+    absolute = Path(mesh_dir).is_absolute()
+    folder = Path(mesh_dir) if absolute else out.parent / mesh_dir
+    if not folder.is_dir():
+        where = str(folder) if absolute else f"{folder}, taken from the output's folder"
+        raise DesignerError(f"--mesh-dir {mesh_dir}: no such folder ({where}); nothing written (leave --mesh-dir out to copy the meshes beside the output)")
+    missing = [n for n in _needed_meshes(d) if not (folder / n).is_file()]
+    if missing:
+        raise DesignerError(f"--mesh-dir {mesh_dir}: {len(missing)} mesh(es) the export names are not in {folder}: "
+                            f"{', '.join(missing[:5])}{' ...' if len(missing) > 5 else ''}; nothing written (leave "
+                            "--mesh-dir out to copy the meshes beside the output)")
 
 
 def cmd_export_urdf(a) -> int:
@@ -270,13 +304,15 @@ def register(add) -> None:
     sp = add("export-urdf", cmd_export_urdf, "export the design as URDF (loops cut at a connector)")
     sp.add_argument("-o", "--output", required=True, metavar="OUT.urdf",
                     help="URDF file to write (its folder is made if absent; environment.urdf beside it)")
-    sp.add_argument("--mesh-dir", help="folder the URDF names for its meshes, copying nothing (default: the meshes "
-                                       "are copied into meshes/ beside OUT and named from there)")
+    sp.add_argument("--mesh-dir", metavar="DIR",
+                    help="folder the URDF names for its meshes, copying nothing: it must hold them (a relative DIR "
+                         "is taken from OUT's folder; default: the meshes are copied into meshes/ beside OUT)")
     sp = add("export-mjcf", cmd_export_mjcf, "export the design as MJCF for MuJoCo (loops kept as weld equalities)")
     sp.add_argument("-o", "--output", required=True, metavar="OUT.xml",
                     help="MJCF file to write (its folder is made if absent)")
-    sp.add_argument("--mesh-dir", help="folder the MJCF names for its meshes, copying nothing (default: the meshes "
-                                       "are copied into meshes/ beside OUT and named from there)")
+    sp.add_argument("--mesh-dir", metavar="DIR",
+                    help="folder the MJCF names for its meshes, copying nothing: it must hold them (a relative DIR "
+                         "is taken from OUT's folder; default: the meshes are copied into meshes/ beside OUT)")
     sp = add("workspace", cmd_workspace, "sample the reachable positions of an end-effector")
     sp.add_argument("--samples", type=_samples, required=True, metavar="N",
                     help="joint-space samples to draw, uniform within the limits (1 to 10,000,000; memory stays "

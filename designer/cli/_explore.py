@@ -52,7 +52,9 @@ def cmd_canonical(a) -> int:
     out = {"hash": form.hash, "unrooted_hash": canonical_form(d, rooted=False).hash,
            "roots": [ids[0] for ids in form.ids], "design": doc}
     if a.output:
-        Path(a.output).write_text(dumps(doc))
+        from ..model._files import OutputFolder
+
+        OutputFolder(Path(a.output).parent, DesignerError).write_text(Path(a.output).name, dumps(doc))
         out["written"] = a.output
     print(json.dumps(out, indent=2))
     return 0

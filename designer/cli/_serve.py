@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ._common import _positive_int, resolve_file
+from ._common import _positive_int, resolve_file, scheduler_address
 
 
 def cmd_serve(a) -> int:
@@ -30,5 +30,5 @@ def register(add) -> None:
                                                      "the Explore tab's tasks)")
     sp.add_argument("--explore-workers", type=_positive_int, metavar="N",
                     help="worker processes of the Explore tab's searches (default: one less than the cores, at least 1)")
-    sp.add_argument("--scheduler", metavar="ADDRESS",
+    sp.add_argument("--scheduler", metavar="ADDRESS", type=scheduler_address,
                     help="run the Explore tab's searches on this Dask scheduler (tcp://host:8786) instead")

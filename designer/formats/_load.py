@@ -20,5 +20,6 @@ def load(path_or_text: str | Path | bytes, source: str | None = None, catalog: C
     if fmt == AIM_FORMAT:
         return design_from_aim_data(data, source, catalog=catalog)
     raise FileFormatError(
-        f"{source}: at format: expected {DESIGN_FORMAT!r} or {AIM_FORMAT!r}, got {fmt!r}"
+        f"{source}: at format: expected {DESIGN_FORMAT!r} or {AIM_FORMAT!r}, " + (
+            f"got {fmt!r}" if fmt is not None else "but the file has no format field")
     )

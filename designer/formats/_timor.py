@@ -379,9 +379,9 @@ def read_timor(path: str | Path) -> Any:
     try:
         return json.loads(text, parse_constant=constant)
     except json.JSONDecodeError as e:
-        raise CatalogError(f"{path}: not JSON: {e.msg} at line {e.lineno} column {e.colno}") from None
+        raise CatalogError(f"{path}: not valid JSON: {e.msg} at line {e.lineno} column {e.colno}") from None
     except (ValueError, RecursionError) as e:
-        raise CatalogError(f"{path}: not JSON: {e}") from None
+        raise CatalogError(f"{path}: not valid JSON: {e}") from None
 
 
 class _Converter:

@@ -592,10 +592,58 @@ def _items(v: Any) -> list | None:
     return v if isinstance(v, list) and len(v) <= limits.ports_per_type else None
 
 
+def _json_kind(value: Any) -> str:
+    """What a JSON value is, in a file's terms: ``a number (3)``, ``a string ('x')``, ``an array``."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"{str(value).lower()}"
+    if isinstance(value, (int, float)):
+        return f"a number ({value!r})"
+    if isinstance(value, str):
+        return f"a string ({value[:40]!r})"
+    if isinstance(value, (list, tuple)):
+        return f"an array of {len(value)}"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+# pydantic's error types, said in the terms of a JSON file (no Python or pydantic names: issue 25).
+_PLAIN = {
+    "missing": "missing: this field is required",
+    "extra_forbidden": "unknown field (not one of this object's fields)",
+    "model_type": "expected an object", "dict_type": "expected an object", "model_attributes_type": "expected an object",
+    "tuple_type": "expected an array", "list_type": "expected an array",
+    "string_type": "expected a string", "bool_type": "expected true or false", "bool_parsing": "expected true or false",
+    "int_type": "expected a whole number", "int_parsing": "expected a whole number",
+    "int_from_float": "expected a whole number", "float_type": "expected a number", "float_parsing": "expected a number",
+    "finite_number": "expected a finite number",
+}
+
+
+def plain_message(e: dict) -> str:
+    """One pydantic error (an item of ``ValidationError.errors()``) in a user's words."""
+    kind, msg = e["type"], e["msg"]
+    got = "" if kind in ("missing", "extra_forbidden") or "input" not in e else f", got {_json_kind(e['input'])}"
+    if kind in _PLAIN:
+        return _PLAIN[kind] + got
+    ctx = e.get("ctx") or {}
+    if kind == "too_short" and "min_length" in ctx:
+        return f"expected at least {ctx['min_length']} item(s), got {ctx.get('actual_length', 'fewer')}"
+    if kind == "too_long" and "max_length" in ctx:
+        return f"expected at most {ctx['max_length']} item(s), got {ctx.get('actual_length', 'more')}"
+    if msg.startswith("Input should be "):  # literal_error, enum, greater_than, ...
+        return "expected " + msg[len("Input should be "):] + got
+    return msg
+
+
 def validation_lines(err: pydantic.ValidationError, prefix: tuple = ()) -> list[str]:
     """One ``at <field>: <what is wrong>`` line per problem, in a user's
-    terms: a FieldError's own place is added to pydantic's, and pydantic's
-    "Value error, " prefix is dropped."""
+    terms: a FieldError's own place is added to pydantic's, pydantic's
+    "Value error, " prefix is dropped, and its wording ("Input should be a
+    valid dictionary or instance of ModuleType") becomes a JSON file's
+    ("expected an object, got a number (1)")."""
     lines = []
     for e in err.errors():
         loc = prefix + tuple(e["loc"])
@@ -605,6 +653,8 @@ def validation_lines(err: pydantic.ValidationError, prefix: tuple = ()) -> list[
             loc, msg = loc + cause.loc, cause.message
         elif e["type"] == "value_error" and msg.startswith("Value error, "):
             msg = msg[len("Value error, "):]
+        else:
+            msg = plain_message(e)
         where = ".".join(str(x) for x in loc if x != "") or "(top level)"
         lines.append(f"  at {where}: {msg}")
     return lines
@@ -632,7 +682,7 @@ def load_catalog_file(path: str | Path, base: Catalog | None = None) -> Catalog:
     file, the field and the reason.
     """
     path = Path(path)
-    data = parse_json(read_text(path, str(path), CatalogError), str(path), CatalogError, not_json="not JSON")
+    data = parse_json(read_text(path, str(path), CatalogError), str(path), CatalogError)
     base = base if base is not None else builtin_catalog()
     if isinstance(data, dict) and "types" in data:
         types = data["types"]

@@ -313,6 +313,7 @@ class PlyWriter:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.part = self.path.with_name(self.path.name + ".part")
+        self.path.parent.mkdir(parents=True, exist_ok=True)  # as every -o of the command line
         self._f = open(self.part, "wb")
         self.n = 0
 
