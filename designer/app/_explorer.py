@@ -193,11 +193,11 @@ def edited_task(task, *, modules: str, max_modules: int, twists: str, floor: boo
 class Explorer:
     def __init__(self, catalog: Callable[[], object], tasks_dir: Path | None, *, workers: int | None = None,
                  scheduler: str | None = None, on_change: Callable[[], None] = lambda: None):
-        import os
+        from .. import usable_cpus
 
         self._catalog = catalog
         self.tasks_dir = Path(tasks_dir) if tasks_dir else None
-        self.workers = workers if workers else max(1, (os.cpu_count() or 1) - 1)
+        self.workers = workers if workers else max(1, usable_cpus() - 1)  # a container's CPUs, not the host's
         self.scheduler = scheduler
         self._on_change = on_change
         self._lock = threading.RLock()

@@ -29,6 +29,7 @@ def register(add) -> None:
     sp.add_argument("--examples", metavar="DIR", help="folder of example designs to offer (its tasks/ folder: "
                                                      "the Explore tab's tasks)")
     sp.add_argument("--explore-workers", type=_positive_int, metavar="N",
-                    help="worker processes of the Explore tab's searches (default: one less than the cores, at least 1)")
+                    help="worker processes of the Explore tab's searches (default: one less than the CPUs this process "
+                         "may use, at least 1; in a container, its --cpus / --cpuset-cpus)")
     sp.add_argument("--scheduler", metavar="ADDRESS", type=scheduler_address,
                     help="run the Explore tab's searches on this Dask scheduler (tcp://host:8786) instead")
