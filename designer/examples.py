@@ -87,7 +87,9 @@ EXAMPLES = {
     "fig4_six_chain": (
         lambda: fig4_chain(3),
         "Paper Fig. 4: six-module chain, three copies of the pair.",
-        "Pairs joined base to base at port 1 (twist 2; with twist 0 the third pair sits inside the first at home pose).",
+        "Pairs joined base to base at port 1 (twist 2; with twist 0 the third pair sits inside the first at home pose). "
+        "Meant to be infeasible: held out straight it loads its base joint J1_q2 to 1.83 times its rating "
+        "(designer check exits 1 and names it).",
     ),
     "fig5_platforms": (
         fig5_platforms,

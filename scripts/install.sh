@@ -1,14 +1,37 @@
 #!/usr/bin/env bash
-# Install everything Modular Designer and its tests need on a fresh Debian/Ubuntu machine:
-#   - a virtual environment .venv in the repository, with Python 3.11 (the system Python
-#     of Debian 12 is "externally managed": pip refuses to install into it; python3-venv
-#     comes from apt when venv/ensurepip is missing),
-#   - Debian's chromium for the real-browser test (never a downloaded browser),
-#   - the package itself, editable, with its test extras, into .venv.
+# Install Modular Designer on a fresh Debian/Ubuntu machine, into a virtual environment .venv
+# in the repository, with Python 3.11 (the system Python of Debian 12 is "externally managed":
+# pip refuses to install into it; python3-venv comes from apt when venv/ensurepip is missing).
+#
+#   bash scripts/install.sh          the developer install: the package editable, with its test
+#                                    extras (pinocchio, mujoco, playwright, ...), and Debian's
+#                                    chromium for the real-browser test (never a downloaded browser)
+#   bash scripts/install.sh --user   the designer only: the package and what it needs to run
+#                                    (no test tools, no chromium); a smaller, quicker .venv
+#
+# Each step says what it does and how long it took; pip shows what it fetches and installs.
 # Run it again at any time: it reuses a working .venv.
 # PYTHON=/path/to/python3.11 picks the interpreter (default: python3.11, else python3).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+MODE=developer
+for arg in "$@"; do
+  case "$arg" in
+    --user) MODE=user ;;
+    --developer) MODE=developer ;;
+    -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+    *) echo "error: unknown option $arg (use --user for the designer only, or nothing for the developer install)" >&2; exit 2 ;;
+  esac
+done
+STEPS=3
+if [ "$MODE" = developer ]; then STEPS=4; fi
+START=$SECONDS
+STEP=0
+step() {  # step "what": a numbered line with the time since the start
+  STEP=$((STEP + 1))
+  echo "[$STEP/$STEPS] $1 ($((SECONDS - START)) s so far)"
+}
 
 SUDO=""
 if [ "$(id -u)" != "0" ]; then SUDO="sudo"; fi
@@ -25,6 +48,7 @@ apt_install() {  # apt_install PACKAGE...
 }
 
 # --- Python 3.11 -------------------------------------------------------------------
+step "finding Python 3.11"
 is_py311() { "$1" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' >/dev/null 2>&1; }
 find_py311() {
   for candidate in python3.11 python3; do
@@ -45,6 +69,7 @@ if [ -z "$PY" ] || ! is_py311 "$PY"; then
 fi
 
 # --- the virtual environment -----------------------------------------------------
+step "the virtual environment .venv"
 venv_ok() { [ -x .venv/bin/python ] && is_py311 .venv/bin/python && .venv/bin/python -m pip --version >/dev/null 2>&1; }
 if venv_ok; then
   echo "reusing .venv ($(.venv/bin/python --version))"
@@ -64,15 +89,33 @@ else
 fi
 
 # --- chromium, for tests/test_browser.py -------------------------------------------
-if ! command -v chromium >/dev/null 2>&1; then
-  if ! apt_install chromium; then
+if [ "$MODE" = developer ]; then
+  step "Debian's chromium, for the real-browser test"
+  if command -v chromium >/dev/null 2>&1; then
+    echo "  chromium is there already"
+  elif ! apt_install chromium; then
     echo "note: no apt-get here; install chromium yourself for tests/test_browser.py" >&2
   fi
 fi
 
-# --- the designer and its test tools -------------------------------------------------
-.venv/bin/python -m pip install -q -e '.[test]'
-echo "installed $(.venv/bin/designer --version) into .venv:"
+# --- the designer (and, for developers, its test tools) -------------------------------
+pip_install() {  # pip's own progress (what it collects, downloads, installs), without the already-satisfied lines
+  .venv/bin/python -m pip install --disable-pip-version-check "$@" 2>&1 \
+    | { grep --line-buffered -v '^Requirement already satisfied' || true; }
+}
+if [ "$MODE" = developer ]; then
+  step "the designer, editable, with its test tools (pip; a few minutes the first time, about 1.4 GB)"
+  pip_install -e '.[test]'
+else
+  step "the designer (pip; about a minute the first time)"
+  pip_install .
+fi
+echo "installed $(.venv/bin/designer --version) into .venv in $((SECONDS - START)) s:"
 echo "  .venv/bin/designer serve        start the designer (http://127.0.0.1:8080/)"
-echo "  .venv/bin/python -m pytest      run the tests"
-echo "  (or '. .venv/bin/activate' first, then 'designer serve', 'python -m pytest')"
+if [ "$MODE" = developer ]; then
+  echo "  .venv/bin/python -m pytest      run the tests"
+  echo "  (or '. .venv/bin/activate' first, then 'designer serve', 'python -m pytest')"
+else
+  echo "  .venv/bin/designer examples     the example designs (designer fk fig3b_ring)"
+  echo "  (or '. .venv/bin/activate' first, then 'designer serve')"
+fi
