@@ -98,7 +98,6 @@ class ClientPanel:
     def _build(self) -> None:
         gui = self.client.gui
         app = self.app
-        cat = app.session.catalog
         # A hidden counter of handled events: test harnesses wait on it to know
         # that the server has finished with what they sent (designer.testing).
         # It reads "building" until the whole panel has been sent.
@@ -117,9 +116,12 @@ class ClientPanel:
         tabs = gui.add_tab_group()
         with tabs.add_tab("Build", icon=viser.Icon.PUZZLE):
             self.selection_md = add_markdown(gui)
-            self.type_dd = gui.add_dropdown("Module type", cat.names, initial_value=cat.names[0])
-            self.port_dd = gui.add_dropdown("Its port", self._port_options(cat.names[0]))
-            self.twist_dd = gui.add_dropdown("Twist (quarter turns)", TWIST_OPTIONS, initial_value="0")
+            names = tuple(self._types().names)
+            first = self._type_for(app.session.design, names[0])  # the open design's own kind (issue 25)
+            self._types_shown = frozenset(m.type for m in app.session.design.modules)
+            self.type_dd = gui.add_dropdown("Module type", names, initial_value=first)
+            self.port_dd = gui.add_dropdown("Its port", self._port_options(first))
+            self.twist_dd = gui.add_dropdown("Twist (quarter turns)", self._twist_options(first), initial_value="0")
             self.attach_btn = gui.add_button("Attach", hint="Attach a new module by 'Its port' to the selected free port")
             self.connect_btn = gui.add_button("Connect selected ports", hint="Join the two selected free ports (closes a loop)")
             self.place_btn = gui.add_button("Place as new molecule", hint="Place a module of this type as the root of a new molecule")
@@ -220,13 +222,38 @@ class ClientPanel:
         self.acknowledge(0)  # the panel is complete (messages to a page arrive in order)
 
     def _port_options(self, type_name: str) -> tuple[str, ...]:
-        return tuple(str(p) for p in self.app.session.catalog[type_name].port_numbers)
+        return tuple(str(p) for p in self._types()[type_name].port_numbers)
+
+    def _types(self):
+        """The module types the Build tab offers: the open design's catalog (the session's, plus a
+        module set the design brought, such as IMPROV's)."""
+        d = self.app.session.design
+        return d.catalog if d.catalog is not None else self.app.session.catalog
+
+    def _twist_options(self, type_name: str) -> tuple[str, ...]:
+        """The twists the type allows (IMPROV's: only 0), not always 0-3."""
+        return tuple(str(k) for k in self._types()[type_name].twists if str(k) in TWIST_OPTIONS)
+
+    def _type_for(self, d, current: str) -> str:
+        """The Module type to offer for design ``d``: ``current`` when the design has a module of it
+        (or none at all), else its most common module type (an IMPROV arm offers IMPROV, not robmat)."""
+        from collections import Counter
+
+        counts = Counter(m.type for m in d.modules if m.type in d.catalog)
+        if not counts or current in counts:
+            return current
+        return sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))[0][0]
 
     def _on_type_change(self) -> None:
         opts = self._port_options(self.type_dd.value)
         self.port_dd.options = opts
         if self.port_dd.value not in opts:
             self.port_dd.value = opts[0]
+        twists = self._twist_options(self.type_dd.value)
+        if tuple(self.twist_dd.options) != twists:
+            self.twist_dd.options = twists
+        if self.twist_dd.value not in twists:
+            self.twist_dd.value = twists[0]
 
     def _commands(self) -> None:
         """Keyboard shortcuts, through viser's command palette (Ctrl+K lists
@@ -586,6 +613,19 @@ class ClientPanel:
                 self._sync_sliders(d)
                 self._show_selection()
                 self._expire_status()
+                types = frozenset(m.type for m in d.modules)
+                names = tuple(self._types().names)
+                if tuple(self.type_dd.options) != names:  # a design that brought its own module set
+                    self.type_dd.options = names
+                    if self.type_dd.value not in names:
+                        self.type_dd.value = names[0]
+                        self._on_type_change()
+                if types and not types & self._types_shown:  # another kind of design was opened
+                    chosen = self._type_for(d, self.type_dd.value)
+                    if chosen != self.type_dd.value:
+                        self.type_dd.value = chosen
+                        self._on_type_change()
+                self._types_shown = types
                 opts = (NO_MODULE, *(m.id for m in d.modules))
                 if tuple(self.graph_dd.options) != opts:
                     self.graph_dd.options = opts
