@@ -7,7 +7,7 @@
 #                                    extras (pinocchio, mujoco, playwright, ...), and Debian's
 #                                    chromium for the real-browser test (never a downloaded browser)
 #   bash scripts/install.sh --user   the designer only: the package and what it needs to run
-#                                    (no test tools, no chromium); a smaller, quicker .venv
+#                                    (no test tools, no chromium): about 1 GB instead of 1.5
 #
 # Each step says what it does and how long it took; pip shows what it fetches and installs.
 # Run it again at any time: it reuses a working .venv.
@@ -104,10 +104,10 @@ pip_install() {  # pip's own progress (what it collects, downloads, installs), w
     | { grep --line-buffered -v '^Requirement already satisfied' || true; }
 }
 if [ "$MODE" = developer ]; then
-  step "the designer, editable, with its test tools (pip; a few minutes the first time, about 1.4 GB)"
+  step "the designer, editable, with its test tools (pip: minutes; a .venv of about 1.5 GB)"
   pip_install -e '.[test]'
 else
-  step "the designer (pip; about a minute the first time)"
+  step "the designer (pip: minutes; a .venv of about 1 GB)"
   pip_install .
 fi
 echo "installed $(.venv/bin/designer --version) into .venv in $((SECONDS - START)) s:"
