@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from ._common import _positive_int
+from ._common import _positive_int, resolve_file, scheduler_address
 
 
 def cmd_serve(a) -> int:
     from ..app import serve
 
-    return serve(host=a.host, port=a.port, design_file=a.design, autosave=a.autosave, catalog_file=a.catalog,
+    return serve(host=a.host, port=a.port, design_file=str(resolve_file(a.design)) if a.design else None, autosave=a.autosave, catalog_file=a.catalog,
                  examples_dir=a.examples, token=a.token, allow_origins=a.allow_origin,
                  explore_workers=a.explore_workers, scheduler=a.scheduler, token_file=a.token_file,
                  no_token=a.no_token)
@@ -37,6 +37,7 @@ def register(add) -> None:
     sp.add_argument("--examples", metavar="DIR", help="folder of example designs to offer (its tasks/ folder: "
                                                      "the Explore tab's tasks)")
     sp.add_argument("--explore-workers", type=_positive_int, metavar="N",
-                    help="worker processes of the Explore tab's searches (default: one less than the cores, at least 1)")
-    sp.add_argument("--scheduler", metavar="ADDRESS",
+                    help="worker processes of the Explore tab's searches (default: one less than the CPUs this process "
+                         "may use, at least 1; in a container, its --cpus / --cpuset-cpus)")
+    sp.add_argument("--scheduler", metavar="ADDRESS", type=scheduler_address,
                     help="run the Explore tab's searches on this Dask scheduler (tcp://host:8786) instead")
