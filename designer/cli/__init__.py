@@ -8,6 +8,7 @@
     designer export-urdf FILE -o OUT.urdf
     designer export-mjcf FILE -o OUT.xml
     designer check FILE [--q VALUES.json]
+    designer move FILE (--to Q.json | --target NAME=x,y,z ...) [--from Q0.json] [-o motion.json]
     designer workspace FILE --samples N [--tool LINK] [-o cloud.ply]
     designer serve [--host H] [--port P] [--design FILE] [--autosave PATH] [--token T] [--allow-origin O]
                    [--explore-workers N | --scheduler ADDRESS]
@@ -26,7 +27,7 @@ import argparse
 import sys
 
 from ..model import DesignerError
-from . import _catalog, _design, _explore, _physics, _serve
+from . import _catalog, _design, _explore, _motion, _physics, _serve
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     _catalog.register(sub)  # catalog import-timor
     _physics.register(add)  # check
     _explore.register(sub, add)  # same, canonical, enumerate, search
+    _motion.register(add)  # move
     return p
 
 
