@@ -490,7 +490,7 @@ def goal_for_targets(design: Design, targets: dict, q0=None, *, seed: int = 0, m
     links = {}
     for name in targets:
         if name not in model.labels:
-            raise MotionError(f"--target {name}: no such link (links: {', '.join(model.labels)})")
+            raise DesignerError(f"--target {name}: no such link (links: {', '.join(model.labels)})")
         links[name] = model.labels.index(name)
     errs = {}
     for _round in range(4):
