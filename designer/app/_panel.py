@@ -138,6 +138,9 @@ class ClientPanel:
 
             self._building_pose = True
             self.posing_tab = PosingTab(self, gui)
+            from ._motion_tab import MotionTab
+
+            self.motion_tab = MotionTab(self, gui, self.posing_tab)  # its own folder below the tool's
             self._building_pose = False
         with tabs.add_tab("Analysis", icon=viser.Icon.CHART_BAR):
             views = gui.add_tab_group()
@@ -591,6 +594,7 @@ class ClientPanel:
                     self.graph_dd.options = opts
             self._set_slider_values(d, None if structure else only_axes)
             self.posing_tab.show(structure=structure)
+            self.motion_tab.show(structure=structure)
 
     def _sync_sliders(self, d) -> None:
         """One folder of sliders per module with joint axes; only modules whose
