@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 import designer.core as core
-from designer.core import model_of
+from designer.core import Design, model_of
 from designer.testing import DesignerHarness
 
 from .test_motion import FOUR_GOAL, Q0, Q1, ROOT, ball_design
@@ -112,3 +112,27 @@ def test_a_move_that_needs_too_much_torque_shows_the_joint_in_red():
         colors = np.asarray(page.client.scene_node(JOINTS).props["colors"]).reshape(-1, 3)
         red = [names[i] for i in np.flatnonzero((colors == (230, 30, 30)).all(axis=1))]
         assert "J1_q2" in red
+
+
+def test_the_goal_can_be_a_task_target_for_the_end_effector():
+    from designer.app._motion_tab import TASK_PREFIX
+
+    d = (Design().place("robmat").attach("robmat", 1, ("m1", 4)).attach("robmat", 1, ("m2", 4))
+         .attach("tool", 1, ("m3", 4)).set_floor("auto"))
+    with DesignerHarness(d) as h:
+        page = h.page()
+        task = h.app.explorer.state().task
+        assert task is not None
+        name = task.target_names()[0]
+        want = task.targets[0].point
+        options = page.client.gui_by_label("Goal").props["options"]
+        assert f"{TASK_PREFIX}{name}" in options, options
+        page.choose("Goal", f"{TASK_PREFIX}{name}")
+        page.press("Plan")
+        text = _wait_plan(page)
+        assert text.startswith("**Plan**"), text
+        motion = h.app._panels[page.client_id()].motion_tab.motion
+        assert motion is not None, text
+        model = model_of(d)
+        tool = model.labels[-1]
+        np.testing.assert_allclose(model.fk(motion.q[-1])[model.labels.index(tool), :3, 3], want, atol=1e-4)

@@ -2,8 +2,10 @@
 
 **Goal.** A stored pose (*Store this pose as a goal* keeps the current
 joint values under a name, for this page, across edits), or the Pose tab's
-end-effector at a point typed as ``x, y, z`` (m; filled with where it is
-now): collision-free position IK (``designer.motion._plan.goal_for_targets``).
+end-effector at a target of the Explore tab's task (its position), or at a
+point typed as ``x, y, z`` (m; filled with where it is now): collision-free
+position IK (``designer.motion._plan.goal_for_targets``). The task's
+targets are read when the design changes and when a pose is stored.
 The start is always the design's current pose.
 
 **Plan.** ``designer.motion._plan.plan_move`` (the ``designer move`` of the
@@ -48,6 +50,7 @@ FIRST = "/motion/first_over"
 PLAY_FPS = 15.0
 NO_GOAL = "(choose a goal)"
 TOOL_POINT = "the end-effector at the point below"
+TASK_PREFIX = "the end-effector at task target "
 FIGURE_COLOR = (40, 110, 220)
 OVER_COLOR = (230, 30, 30)
 _SERIES_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
@@ -72,7 +75,7 @@ class MotionTab:
         with gui.add_folder("Motion", expand_by_default=True):
             self.intro_md = add_markdown(gui, Md("**Motion**: from the current pose to a goal: store a pose as a "
                                                  "goal (or type a point for the end-effector), then *Plan*."))
-            self.goal_dd = gui.add_dropdown("Goal", (NO_GOAL, TOOL_POINT), initial_value=NO_GOAL)
+            self.goal_dd = gui.add_dropdown("Goal", self._options(), initial_value=NO_GOAL)
             self.store_btn = gui.add_button("Store this pose as a goal", color="gray",
                                             hint="Keep the current joint values as a goal (this page, across edits)")
             self.point_txt = gui.add_text("Point (x, y, z m)", "",
@@ -99,11 +102,23 @@ class MotionTab:
         on(self.loop_cb, lambda: None, "on_update")
 
     # ------------------------------------------------------------ goals
+    def _task_targets(self) -> dict[str, np.ndarray]:
+        """The Explore tab's task targets as points (a pose target's position), by option label."""
+        try:
+            task = self.app.explorer.state().task
+            names = task.target_names()
+            return {f"{TASK_PREFIX}{n}": t.point for n, t in zip(names, task.targets)}
+        except Exception:  # noqa: BLE001 - no explorer or no task: no such goals
+            return {}
+
+    def _options(self) -> tuple[str, ...]:
+        return (NO_GOAL, *self.stored, *self._task_targets(), TOOL_POINT)
+
     def _store(self) -> None:
         d = self.app.session.design
         name = f"pose {len(self.stored) + 1}"
         self.stored[name] = d.q_vector().copy()
-        self.goal_dd.options = (NO_GOAL, *self.stored, TOOL_POINT)
+        self.goal_dd.options = self._options()
         self.goal_dd.value = name
         self.panel.message(f"stored the current pose as {name!r}: move to a start pose, then Plan")
 
@@ -129,10 +144,13 @@ class MotionTab:
             if q.shape != (model_of(d).n_axes,):
                 raise DesignerError(f"{g!r} was stored for another structure: store a new goal")
             return q
-        if g == TOOL_POINT:
+        targets = self._task_targets()
+        if g == TOOL_POINT or g in targets:
             ref = self._tool(d)
             if ref is None:
                 raise DesignerError("choose an end-effector in the Pose tab above first")
+            if g in targets:
+                return {d.layout.link_labels[ref]: tuple(float(v) for v in targets[g])}
             try:
                 p = [float(v) for v in self.point_txt.value.replace(";", ",").split(",")]
             except ValueError:
@@ -364,9 +382,11 @@ class MotionTab:
             n = model_of(d).n_axes if d.modules else 0
             for name in [k for k, q in self.stored.items() if q.shape != (n,)]:
                 del self.stored[name]
-            opts = (NO_GOAL, *self.stored, TOOL_POINT)
-            if tuple(self.goal_dd.options) != opts:
-                self.goal_dd.options = opts
+        opts = self._options()
+        if tuple(self.goal_dd.options) != opts:
+            if self.goal_dd.value not in opts:
+                self.goal_dd.value = NO_GOAL
+            self.goal_dd.options = opts
 
 
 __all__ = ["MotionTab"]

@@ -344,6 +344,7 @@ class Motion:
     timing_s: float
     planner: str
     notes: list = field(default_factory=list)
+    checks: int = 0  # collision checks the planner made
 
     @property
     def duration(self) -> float:
@@ -417,6 +418,7 @@ class Motion:
             "min_clearance_mm": None if cl is None else cl * 1000.0,
             "clearance_pair": self.clearance_pair, "max_closure_residual": closure,
             "planning_s": self.planning_s, "timing_s": self.timing_s, "planner": self.planner,
+            "collision_checks": self.checks,
             "axes": list(names), "joints": per, "notes": list(self.notes),
             "waypoints": self.waypoints.tolist(),
             "samples": {"t": self.t.tolist(), "q": self.q.tolist(), "qd": self.qd.tolist(),
@@ -473,7 +475,7 @@ def plan_move(design: Design, q0, q1, *, speed: float = 1.0, dt: float = 0.01, s
         notes.append("axes without an effort in their type are not checked for torque")
     say("done", 1.0)
     return Motion(design, t, Q, Qd, Qdd, tau, lim, clearance, pair_out, path["waypoints"], path["planning_s"],
-                  timing_s, path["planner"], notes)
+                  timing_s, path["planner"], notes, path["checks"])
 
 
 # ------------------------------------------------------------------ goals
