@@ -32,6 +32,7 @@ JS_CHART = """() => {
 }"""
 
 
+@pytest.mark.slow
 def test_plan_in_the_browser_draws_the_chart_and_the_figure():
     d = ball_design()
     h = DesignerHarness(d.with_q_vector(Q1), timeout=60.0)
