@@ -4,7 +4,8 @@
 
 For fig4_four_chain and improv_arm, between two poses each (their own and a
 goal below), and for a two-module arm with a ball in the way (the planner
-has to go round it: tests/test_motion.py's scene): planning time (OMPL
+has to go round it: tests/test_motion.py's scene), each also with OMPL
+forced (no straight-line shortcut first): planning time (OMPL
 RRT-Connect + simplifyMax, or the straight line when it is free; best and
 median of --repeats, fresh seeds), collision checks, the timed duration, the
 peak torque fraction, and MuJoCo's tracking error of the move with the
@@ -63,11 +64,13 @@ def main():
     print("| design | axes | planner | planning [s] best / median | checks | timing [s] | duration [s] | "
           "peak torque / effort | min clearance [mm] | MuJoCo max / RMS tracking error [rad] | saturated |")
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
-    for name, d, q0, q1 in cases():
+    for (name, d, q0, q1), straight in [(c, s) for c in cases() for s in (True, False)]:
+        if not straight:
+            name += " (OMPL forced)"
         runs = []
         for r in range(a.repeats):
             t = time.perf_counter()
-            mo = plan_move(d, q0, q1, seed=None)  # a fresh OMPL seed each run
+            mo = plan_move(d, q0, q1, seed=None, straight_first=straight)  # a fresh OMPL seed each run
             runs.append((time.perf_counter() - t, mo))
         pl = [mo.planning_s for _, mo in runs]
         mo = runs[-1][1]

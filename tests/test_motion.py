@@ -246,9 +246,9 @@ def test_mujoco_servos_track_a_feasible_move_without_saturating(ball_motion):
     assert sim["ok"] and not sim["saturated"]
     # The servo's error is about the torque it gives over kp: below SATURATION_ERROR (0.05 rad).
     assert 1e-4 < sim["max_tracking_error_rad"] < 0.05
-    for n, row in sim["per_axis"].items():
+    for n, row in sim["per_axis"].items():  # the servos give about the torque RNEA says the move needs
         peak = ball_motion.report()["joints"][n]["peak_torque_nm"]
-        assert row["peak_force"] == pytest.approx(peak, rel=0.5, abs=0.2)  # the torque RNEA says it needs
+        assert abs(row["peak_force"] - peak) <= 0.1 * peak + 0.015 * row["effort"], (n, row, peak)
 
 
 def test_mujoco_servos_saturate_where_the_torque_check_refuses():

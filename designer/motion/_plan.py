@@ -155,12 +155,14 @@ def _describe_contact(space: _Space, q) -> str:
 
 
 def plan_path(design: Design, q0, q1, *, step: float = 0.02, time_limit: float = 10.0, seed: int | None = 0,
-              meshes=None, simplify: bool = True) -> dict:
+              meshes=None, simplify: bool = True, straight_first: bool = True) -> dict:
     """A collision-free path from q0 to q1: ``{"waypoints" (k, n) the
     simplified path, "dense" (m, n) samples at most ``step`` rad apart
     (projected onto the closure), "planning_s", "checks", "planner"}``.
     Raises MotionError naming what is wrong (start or goal colliding or
-    outside the limits, a loop that will not close, no path in time)."""
+    outside the limits, a loop that will not close, no path in time).
+    ``straight_first``: take the straight line when it is free (else, or
+    with False, OMPL plans)."""
     space = _Space(design, meshes)
     model = space.model
     n = model.n_axes
@@ -180,7 +182,7 @@ def plan_path(design: Design, q0, q1, *, step: float = 0.02, time_limit: float =
     if n == 0 or np.allclose(q0, q1, atol=1e-12):
         wp, planner = np.array([q0, q1]), "none (start is the goal)"
     else:
-        if _straight(space, q0, q1, step):
+        if straight_first and _straight(space, q0, q1, step):
             wp, planner = np.array([q0, q1]), "straight line (free)"
         else:
             wp = _rrt_connect(space, q0, q1, step=step, time_limit=time_limit, seed=seed, simplify=simplify)
@@ -428,7 +430,7 @@ class Motion:
 
 def plan_move(design: Design, q0, q1, *, speed: float = 1.0, dt: float = 0.01, step: float = 0.02,
               time_limit: float = 10.0, seed: int | None = 0, meshes=None, clearance_every: int = 1,
-              progress=None) -> Motion:
+              progress=None, straight_first: bool = True) -> Motion:
     """Plan, time and check a move from q0 to q1 (module docstring).
     ``speed`` scales every velocity and acceleration limit (0 < speed <= 1
     for a slower move); ``progress(stage, fraction)`` is called between the
@@ -442,7 +444,8 @@ def plan_move(design: Design, q0, q1, *, speed: float = 1.0, dt: float = 0.01, s
     vel = np.array([limits[n]["velocity"] for n in names]) * speed
     acc = np.array([limits[n]["acceleration"] for n in names]) * speed
     say("planning", 0.0)
-    path = plan_path(design, q0, q1, step=step, time_limit=time_limit, seed=seed, meshes=meshes)
+    path = plan_path(design, q0, q1, step=step, time_limit=time_limit, seed=seed, meshes=meshes,
+                     straight_first=straight_first)
     say("timing", 0.5)
     t0 = time.perf_counter()
     t, Q, Qd, Qdd = time_path(path["dense"], vel, acc, dt=dt)

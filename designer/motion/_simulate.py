@@ -14,12 +14,14 @@ give no servo gains, so the gains are a documented default:
 - ``kv = 2 sqrt(kp M_ii)``: critically damped about the axis, with ``M_ii``
   the diagonal of MuJoCo's mass matrix at the start pose (armature included).
 
-The servos follow the timed samples (linear between them) from the start
-at rest, with gravity, the loops' weld equalities and joint limits; contacts
+The servos first hold the start pose for ``settle`` (1 s: they settle at
+the error that balances gravity, as a servo holding a pose does), then
+follow the timed samples (linear between them), with gravity, the loops' weld equalities and joint limits; contacts
 are off (the planner checked clearance; docked and resting faces touch by
 construction). MuJoCo's ``implicitfast`` integrator at ``timestep`` (1 ms).
-Reported: the largest and RMS tracking error per axis, and every actuator
-whose force reaches its limit (saturates), with when. ``ok``: none saturates.
+Reported, over the move (after the hold): the largest and RMS tracking
+error per axis, and every actuator whose force reaches its limit
+(saturates), with when. ``ok``: none saturates.
 """
 
 from __future__ import annotations
@@ -45,10 +47,10 @@ def _with_servos(xml: str, axes: list[str], efforts: list[float], kp: list[float
     return xml[:i] + "\n".join(lines) + "\n" + xml[i:]
 
 
-def track_in_mujoco(motion, xml: str, *, timestep: float = 1e-3) -> dict:
+def track_in_mujoco(motion, xml: str, *, timestep: float = 1e-3, settle: float = 1.0) -> dict:
     """Simulate ``motion`` (designer.motion._plan.Motion) on the MJCF ``xml``
     of its design (exported without actuators or with them: they are
-    replaced). Returns ``{"ok", "message", "max_tracking_error_rad",
+    replaced), after holding the start for ``settle`` seconds. Returns ``{"ok", "message", "max_tracking_error_rad",
     "rms_tracking_error_rad", "per_axis" {axis: {"max_error", "rms_error",
     "peak_force", "effort", "saturated_at"}}, "saturated", "kp", "kv",
     "gains"}``."""
@@ -88,21 +90,32 @@ def track_in_mujoco(motion, xml: str, *, timestep: float = 1e-3) -> dict:
     act = {n: m.actuator(f"servo_{n}").id for n in servo}
     t_ref, Q, Qd = motion.t, motion.q, motion.qd
     kp_of, kv_of = dict(zip(servo, kp)), dict(zip(servo, kv))
+    col = {n: names.index(n) for n in servo}
+    mujoco.mj_forward(m, d)
+    # Hold the start first: a servo holding a pose sits at the error that balances gravity
+    # (started at zero error, the arm would drop and overshoot before the move begins).
+    hold = int(np.ceil(settle / timestep))
+    hold_peak = np.zeros(len(servo))
+    for _ in range(hold):
+        for n in servo:
+            d.ctrl[act[n]] = kp_of[n] * Q[0, col[n]]
+        mujoco.mj_step(m, d)
+        hold_peak = np.maximum(hold_peak, [abs(d.actuator_force[act[n]]) for n in servo])
+    start = d.time
     steps = int(np.ceil(t_ref[-1] / timestep)) + 1
     err = np.zeros((steps, len(names)))
     force = np.zeros((steps, len(servo)))
     times = np.zeros(steps)
-    mujoco.mj_forward(m, d)
     for k in range(steps):
-        t = d.time
+        t = d.time - start
         for n in servo:
-            i = names.index(n)
+            i = col[n]
             d.ctrl[act[n]] = kp_of[n] * np.interp(t, t_ref, Q[:, i]) + kv_of[n] * np.interp(t, t_ref, Qd[:, i])
         mujoco.mj_step(m, d)
-        ref_after = np.array([np.interp(d.time, t_ref, Q[:, i]) for i in range(len(names))])
+        ref_after = np.array([np.interp(d.time - start, t_ref, Q[:, i]) for i in range(len(names))])
         err[k] = d.qpos[qi] - ref_after
         force[k] = [d.actuator_force[act[n]] for n in servo]
-        times[k] = d.time
+        times[k] = d.time - start
     per, saturated = {}, []
     for i, n in enumerate(names):
         row = {"max_error": float(np.abs(err[:, i]).max()), "rms_error": float(np.sqrt(np.mean(err[:, i] ** 2))),
@@ -129,4 +142,5 @@ def track_in_mujoco(motion, xml: str, *, timestep: float = 1e-3) -> dict:
             "kp": dict(zip(servo, map(float, kp))), "kv": dict(zip(servo, map(float, kv))),
             "gains": f"default: kp = effort / {SATURATION_ERROR} rad, kv = 2 sqrt(kp M_ii) at the start pose "
                      "(the catalogs give no servo gains)",
-            "timestep_s": timestep}
+            "timestep_s": timestep, "settle_s": settle,
+            "hold_peak_force": dict(zip(servo, map(float, hold_peak)))}
