@@ -188,6 +188,7 @@ def evaluate(candidate: dict, task_data: dict) -> dict:
             rec["why"] = "; ".join(dict.fromkeys(reasons)) or f"no IK start reached it within {target.tolerance} m"
         records.append(rec)
     reached = [r for r in records if r["reached"]]
+    moves = _moves(design, task, records) if task.moves else None
     margins = [m for m in (_torque_margin(design, q) for q in qs) if m is not None] if qs else []
     score = {
         "feasible": len(reached) == len(records),
@@ -195,6 +196,9 @@ def evaluate(candidate: dict, task_data: dict) -> dict:
         "modules": len(design.modules),
         "min_manipulability": min((r["manipulability"] for r in reached), default=None),
         "torque_margin": min(margins) if len(margins) == len(qs) and margins else None,
+        "moves_failed": None if moves is None else sum(not m["feasible"] for m in moves),
+        "move_peak_fraction": None if moves is None else max(
+            (m["max_peak_fraction"] for m in moves if m["max_peak_fraction"] is not None), default=None),
         "residual_m": float(sum(r["position_error_m"] for r in records if r["position_error_m"] is not None)
                             + sum(1.0 for r in records if r["position_error_m"] is None)),
     }
@@ -202,7 +206,37 @@ def evaluate(candidate: dict, task_data: dict) -> dict:
     for m in design.modules:
         counts[m.type] = counts.get(m.type, 0) + 1
     return {"hash": candidate["hash"], "modules": len(design.modules), "types": dict(sorted(counts.items())),
-            "task": task_key(task_data), "design": candidate["design"], "targets": records, "score": score}
+            "task": task_key(task_data), "design": candidate["design"], "targets": records, "score": score,
+            **({} if moves is None else {"moves": moves})}
+
+
+def _moves(design, task, records) -> list[dict]:
+    """Each of the task's moves planned between the poses that reach its two
+    targets (designer.motion._plan.plan_move: collision-free, timed within the
+    servos' limits, RNEA torques); a move whose targets were not reached is
+    not feasible."""
+    from ..motion._plan import MotionError, plan_move
+
+    by_name = {r["target"]: r for r in records}
+    axes = list(design.layout.axis_names)
+    out = []
+    for a, b in task.moves:
+        ra, rb = by_name[a], by_name[b]
+        rec = {"from": a, "to": b, "feasible": False, "message": "", "duration_s": None, "max_peak_fraction": None}
+        if not (ra["reached"] and rb["reached"]):
+            rec["message"] = f"not planned: {', '.join(n for n, r in ((a, ra), (b, rb)) if not r['reached'])} not reached"
+        else:
+            qa = np.array([ra["q"][n] for n in axes])
+            qb = np.array([rb["q"][n] for n in axes])
+            try:
+                mo = plan_move(design, qa, qb, time_limit=5.0, seed=0)
+                rep = mo.report()
+                rec.update(feasible=rep["feasible"], message=rep["message"], duration_s=rep["duration_s"],
+                           max_peak_fraction=rep["max_peak_fraction"])
+            except MotionError as e:
+                rec["message"] = f"infeasible: {e}"
+        out.append(rec)
+    return out
 
 
 def evaluate_batch(candidates: list[dict], task_data: dict) -> list[dict]:
@@ -211,10 +245,11 @@ def evaluate_batch(candidates: list[dict], task_data: dict) -> list[dict]:
 
 
 def rank_key(record: dict, objective) -> tuple:
-    """Sort key: candidates reaching every target first, then more targets, then the objective in order,
-    then the smaller residual, then the hash (a total order)."""
+    """Sort key: candidates reaching every target first, then more targets, then fewer infeasible moves
+    (a task's ``moves``), then the objective in order, then the smaller peak torque fraction along the
+    moves, then the smaller residual, then the hash (a total order)."""
     s = record["score"]
-    key: list = [0 if s["feasible"] else 1, -s["reached"]]
+    key: list = [0 if s["feasible"] else 1, -s["reached"], s.get("moves_failed") or 0]
     for o in objective:
         if o == "modules":
             key.append(s["modules"])
@@ -222,4 +257,6 @@ def rank_key(record: dict, objective) -> tuple:
             key.append(-(s["min_manipulability"] or 0.0))
         elif o == "torque_margin":
             key.append(-s["torque_margin"] if s["torque_margin"] is not None else math.inf)
-    return tuple(key) + (s["residual_m"], record["hash"])
+    peak = s.get("move_peak_fraction")
+    return tuple(key) + (math.inf if peak is None and s.get("moves_failed") is not None else (peak or 0.0),
+                         s["residual_m"], record["hash"])

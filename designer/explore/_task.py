@@ -13,6 +13,7 @@
      "max_modules": 3, "root_types": ["robmat"], "twists": "all" | 0,
      "objective": ["modules", "manipulability", "torque_margin"],
      "ik": {"seeds": 8, "max_iter": 200, "seed": 0},
+     "moves": [["a", "b"]],                               # optional: moves a candidate must make (designer move)
      "collision_free": true, "exhaustive": false,
      "catalog": [ ...module types of one's own, as in a design file... ]}
 
@@ -143,6 +144,11 @@ class TaskDocument(_Strict):
                                        min_length=1, max_length=3, description=(
         "Order of what is compared among the candidates that reach every target: fewest modules, largest minimum "
         "manipulability over the targets, best torque margin (1 - the largest load ratio over the targets' poses)."))
+    moves: list[Annotated[list[str], Field(min_length=2, max_length=2)]] = Field(
+        default_factory=list, max_length=MAX_TARGETS, description=(
+            "Moves between targets (by name) a candidate must make (designer move: collision-free, timed to the "
+            "servos): candidates whose moves are all feasible rank first among those reaching every target, "
+            "and a smaller peak torque fraction along the moves breaks ties after the objective."))
     ik: IKSettings = Field(default_factory=IKSettings)
     collision_free: bool = Field(default=True, description="A target counts only at a pose without self-collision "
                                  "or contact with the floor and obstacles.")
@@ -161,6 +167,13 @@ class TaskDocument(_Strict):
         tnames = [t.name for t in self.targets if t.name]
         if len(set(tnames)) != len(tnames):
             raise ValueError("target names repeat")
+        known = set(self.target_names())
+        for i, (a, b) in enumerate(self.moves):
+            for name in (a, b):
+                if name not in known:
+                    raise ValueError(f"moves.{i}: no target named {name!r} (targets: {', '.join(sorted(known))})")
+            if a == b:
+                raise ValueError(f"moves.{i}: a move from {a!r} to itself")
         if len(set(self.objective)) != len(self.objective):
             raise ValueError("an objective is listed twice")
         if self.max_modules is None and sum(self.limits[t][1] for t in self.limits) > MAX_MODULES:
