@@ -8,6 +8,7 @@
     designer export-urdf FILE -o OUT.urdf
     designer export-mjcf FILE -o OUT.xml
     designer check FILE [--q VALUES.json]
+    designer move FILE (--to Q.json | --target NAME=x,y,z ...) [--from Q0.json] [-o motion.json]
     designer workspace FILE --samples N [--tool LINK] [-o cloud.ply]
     designer serve [--host H] [--port P] [--design FILE] [--autosave PATH] [--token T] [--allow-origin O]
                    [--explore-workers N | --scheduler ADDRESS]
@@ -28,7 +29,7 @@ import argparse
 import sys
 
 from ..model._errors import DesignerError
-from . import _catalog, _design, _examples, _explore, _physics, _serve
+from . import _catalog, _design, _examples, _explore, _motion, _physics, _serve
 
 # One usage example (or a few) per command, shown at the end of its --help (issue 25).
 USAGE = {
@@ -50,6 +51,7 @@ USAGE = {
     "enumerate": ["designer enumerate --types robmat --max-modules 2 --count",
                   "designer enumerate --types robmat,tool --max-modules 3 -o robots.jsonl"],
     "search": ["designer examples --copy ex && designer search ex/tasks/reach_three.json -o results.jsonl"],
+    "move": ["designer move fig4_four_chain --to pose.json -o motion.json --simulate    # pose.json: {\"J1_q2\": 0.5}"],
     "examples": ["designer examples", "designer examples --copy my-examples", "designer fk fig3b_ring"],
 }
 
@@ -78,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     _catalog.register(sub)  # catalog import-timor
     _physics.register(add)  # check
     _explore.register(sub, add)  # same, canonical, enumerate, search
+    _motion.register(add)  # move
     _examples.register(sub)  # examples
     for name, sp in sub.choices.items():
         if name in USAGE and not sp.epilog:
