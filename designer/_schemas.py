@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .explore._plan import PlanDocument
 from .explore._task import TaskDocument
 from .formats._aim_file import AimDocument
 from .formats._design_file import DesignDocument
@@ -20,6 +21,10 @@ SCHEMAS = {
                          "A search task (designer search): the base pose, target positions or poses with "
                          "tolerances, obstacles as boxes, the module types and how many of each may be used, "
                          "and the objective."),
+    "plan.schema.json": (PlanDocument, "Modular Designer plan",
+                         "A reconfiguration or assembly plan (designer plan): the steps (place, attach, connect, "
+                         "disconnect, detach, remove), each with the module, its port, the port it docks to, the "
+                         "twist, the genders and the pose to hold; whether the plan is feasible and why not."),
 }
 
 

@@ -13,6 +13,7 @@
                    [--explore-workers N | --scheduler ADDRESS]
     designer catalog import-timor modules.json -o catalog.json
     designer same A B | canonical FILE | enumerate ... | search TASK.json
+    designer plan A B [-o plan.json] | plan --from-empty B | instructions FILE -o build.html
 
 FILE is a design file or an AIM JSON file (bare or full). Bad input prints
 what is wrong and where, never a traceback, and exits with status 2.
@@ -26,7 +27,7 @@ import argparse
 import sys
 
 from ..model import DesignerError
-from . import _catalog, _design, _explore, _physics, _serve
+from . import _catalog, _design, _explore, _physics, _plan, _serve
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     _catalog.register(sub)  # catalog import-timor
     _physics.register(add)  # check
     _explore.register(sub, add)  # same, canonical, enumerate, search
+    _plan.register(add)  # plan, instructions
     return p
 
 

@@ -58,7 +58,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..model import Design, DesignerError, EditError, PortRef, model_of
+from ..model import Connection, Design, DesignerError, EditError, PortRef, model_of
 from ..physics import collisions, load_ratios
 from ._canonical import _Groups, canonical_hash
 from ._symmetry import Symmetry
@@ -442,10 +442,14 @@ class _Planner:
             if op.kind == "add_edge":
                 if a in present and b in present:
                     action, mod, port, to = "connect", b, q, PortRef(a, p)
-                    pre_poses = [d]
-                    if not _has_joint_loops(d):
+                    if not self.check:  # by structure alone: the loop's geometry is not asked
+                        after = dataclasses.replace(d, connections=d.connections + (
+                            Connection(to, PortRef(mod, port), k % 4),))
+                        pre_poses = []
+                    else:
+                        pre_poses = [d]
+                    if pre_poses and not _has_joint_loops(d):
                         pre_poses.append(d.with_q_vector(_target_vector(d, target_q)))
-                    after = None
                     err = None
                     for pd in pre_poses:
                         try:
@@ -453,8 +457,9 @@ class _Planner:
                             break
                         except EditError as e:
                             err = e
-                    if after is None:
-                        raise err
+                    else:
+                        if err is not None:
+                            raise err
                 else:
                     if b in present:
                         a, p, b, q = b, q, a, p
@@ -479,30 +484,40 @@ class _Planner:
             self._fail(index, {"action": op.kind, "edge": list(op.edge), "reason": str(e)})
             return None
         before = d
-        reason = ""
         figures: dict = {}
         chosen = None
         if not self.check:
             chosen = after
         else:
+            tried, first_contact, least_over = 0, "", None
             for qv in _poses(after, target_q, rng):
+                tried += 1
                 trial = after if np.array_equal(qv, after.q_vector()) else after.with_q_vector(qv)
                 ok, why, figs = _check(trial, self.meshes)
                 if ok and action in ("attach", "detach", "disconnect", "connect"):
                     # the state before the step, held at the same pose, must be feasible too
                     pre = _restrict(before, trial)
                     if pre is not None:
-                        ok2, why2, _ = _check(pre, self.meshes)
+                        ok2, why2, figs2 = _check(pre, self.meshes)
                         if not ok2:
-                            ok, why = False, f"before the step: {why2}"
+                            ok, why, figs = False, f"before the step: {why2}", figs2
                 if ok:
                     chosen, figures = trial, figs
                     break
-                if not reason:
-                    reason = why
+                if "interpenetrate" in why:
+                    first_contact = first_contact or why
+                elif figs and (least_over is None or figs["max_load_ratio"] < least_over[0]):
+                    least_over = (figs["max_load_ratio"], figs["worst_axis"], why.startswith("before"))
             if chosen is None:
-                self._fail(index, {"action": action, "module": mod, "reason": f"no pose tried ({RANDOM_POSES + 3} "
-                                   f"at most) is feasible; at the first: {reason}"})
+                parts = []
+                if least_over is not None:
+                    r, axis, pre_state = least_over
+                    parts.append(f"at the least loaded collision-free pose, joint axis {axis} would need {r:.2f} "
+                                 f"times its torque limit{' before the step' if pre_state else ''}")
+                if first_contact:
+                    parts.append(f"where nothing is overloaded: {first_contact}" if least_over else first_contact)
+                self._fail(index, {"action": action, "module": mod, "reason": f"none of the {tried} poses tried is "
+                                   f"feasible: " + "; ".join(parts)})
                 return None
         mt = types.get(mod) or before.type_of(mod).name
         step = PlanStep(action, mod, mt, port, to, types.get(to.module) or before.type_of(to.module).name, k,
