@@ -70,6 +70,16 @@ if ! command -v chromium >/dev/null 2>&1; then
   fi
 fi
 
+# --- Mesa's EGL and software OpenGL, for designer instructions (offscreen pictures) -------
+have_mesa_egl() {
+  ldconfig -p 2>/dev/null | grep -q 'libEGL_mesa.so.0' && ls /usr/lib/*-linux-gnu/dri/swrast_dri.so >/dev/null 2>&1
+}
+if ! have_mesa_egl; then
+  if ! apt_install libegl1 libegl-mesa0 libgl1-mesa-dri; then
+    echo "note: no apt-get here; install Mesa's EGL (libegl1, libegl-mesa0, libgl1-mesa-dri) for designer instructions" >&2
+  fi
+fi
+
 # --- the designer and its test tools -------------------------------------------------
 .venv/bin/python -m pip install -q -e '.[test]'
 echo "installed $(.venv/bin/designer --version) into .venv:"
