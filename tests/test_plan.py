@@ -384,3 +384,18 @@ def test_plan_document_round_trip():
     assert json.loads(json.dumps(doc)) == doc
     assert [s["action"] for s in doc["steps"]].count("connect") == 1
     assert doc["length"] == doc["fewest_steps"] == len(doc["steps"])
+
+
+def test_a_robot_is_taken_apart_in_its_own_surroundings_and_built_in_the_targets():
+    """fig5_platforms stands on a floor 85 mm below its platform, its legs hanging; the ring's floor is
+    'auto' (under its root module). Taking the walker apart under the ring's floor would put its legs through
+    that floor at the first step; in its own surroundings every step is feasible. The roots' types differ
+    (platform, robmat): 8 detaches, remove, place, 3 attaches, 1 connect."""
+    A, B = ex("fig5_platforms"), ex("fig3b_ring")
+    p = plan(A, B)
+    assert p.feasible, p.failure
+    actions = [s.action for s in p.steps]
+    assert actions == ["detach"] * 8 + ["remove", "place"] + ["attach"] * 3 + ["connect"]
+    assert all(s.design.env == A.env for s in p.steps[:8])
+    assert all(s.design.env == B.env for s in p.steps[9:])
+    assert_every_state_feasible(p)

@@ -41,6 +41,8 @@ the state before and after the step has no collision (links, floor,
 obstacles: ``physics.collisions``) and every joint is within its torque
 limit (``physics.load_ratios`` <= 1): the current pose, the target's own
 joint values, the home pose, then seeded random poses within the limits.
+The robot stays where A stands, in A's surroundings (floor, obstacles);
+built from empty (or after ``remove``), it stands at B's root pose in B's.
 An order that cannot continue is backed out of; when no order of any of the
 best mappings works, the plan is infeasible and names the step that got
 furthest and why. The motion between two poses is not checked.
@@ -383,7 +385,6 @@ class _Planner:
         self.B = B
         self.meshes = meshes
         self.check = check
-        self.env = B.environment if B.environment is not None else (A.environment if A is not None else None)
         self.best_failure: tuple[int, dict] | None = None
 
     def _fail(self, depth: int, info: dict) -> None:
@@ -626,7 +627,7 @@ def plan(A: Design | None, B: Design, *, meshes=None, check: bool = True,
     kept_modules: list[tuple[str, str]] = []
     kept_n = 0
     exact = True
-    env = planner.env
+    env = B.environment  # a robot built from empty stands in B's surroundings, at B's root pose
     root_pose = B.root_poses[Bs.root]
     start: Design
     feasible = True
@@ -658,7 +659,7 @@ def plan(A: Design | None, B: Design, *, meshes=None, check: bool = True,
             steps = out
     else:
         As = _Side.of(A)
-        start = A.with_environment(env) if env is not None else A
+        start = A  # a robot rebuilt from A stays where A stands, in A's surroundings
         maps, exact = _mappings(As, Bs, groups, mapping_budget) if As.types[As.root] == Bs.types[Bs.root] else ([], True)
         rebuild = len(As.edges) + 2 + len(Bs.edges)
         structural = min([len(As.edges) + len(Bs.edges) - 2 * len(m.kept) for m in maps] + [rebuild])
