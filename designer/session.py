@@ -405,6 +405,12 @@ class Session:
         d = load(Path(path), catalog=self.catalog)
         return self.open_design(d, Path(path).name)
 
+    def design_before(self, n: int) -> Design:
+        """The design as it was ``n`` edits ago (n >= 1; the undo history), without undoing anything."""
+        if n < 1 or n > len(self._undo):
+            raise EditError(f"there are {len(self._undo)} edits to go back through, not {n}")
+        return self._undo[-n][0]
+
     def undo(self) -> Design:
         return self._step(self._undo, self._redo, "undo")
 

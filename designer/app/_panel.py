@@ -157,6 +157,10 @@ class ClientPanel:
                 self.worst_md = add_markdown(gui)
                 self.worst_pose_btn = gui.add_button("Show this pose", visible=False,
                                                      hint="Set the design to the worst pose found (one undo step)")
+            with views.add_tab("Plan", icon=viser.Icon.LIST_CHECK):
+                from ._plan_tab import PlanTab
+
+                self.plan_tab = PlanTab(self, gui)  # a sub-tab: the top row holds seven tabs at most
         with tabs.add_tab("Surroundings", icon=viser.Icon.BOX):
             self.env_tab = EnvironmentTab(self, gui)
         with tabs.add_tab("Explore", icon=viser.Icon.SEARCH):
