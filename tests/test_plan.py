@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import jsonschema
+import numpy as np
 import pytest
 
 from designer.explore import canonical_hash
@@ -399,3 +400,22 @@ def test_a_robot_is_taken_apart_in_its_own_surroundings_and_built_in_the_targets
     assert all(s.design.env == A.env for s in p.steps[:8])
     assert all(s.design.env == B.env for s in p.steps[9:])
     assert_every_state_feasible(p)
+
+
+def test_bad_input_is_refused_naming_what(tmp_path):
+    """A colony (two molecules) is not planned: the message says so; an empty target likewise; exit 2."""
+    from designer.formats import design_document, dumps
+    from designer.model import DesignerError
+
+    far = np.eye(4)
+    far[0, 3] = 0.5
+    colony = ex("fig4_two_chain").place("robmat", module_id="far", T_world_root=far)
+    with pytest.raises(DesignerError, match="2 molecules"):
+        plan(None, colony)
+    with pytest.raises(DesignerError, match="no modules"):
+        plan(ex("fig4_two_chain"), Design())
+    f = tmp_path / "colony.json"
+    f.write_text(dumps(design_document(colony)))
+    r = subprocess.run([sys.executable, "-m", "designer.cli", "plan", str(EX / "fig4_two_chain.json"), str(f)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and "2 molecules" in r.stderr and "Traceback" not in r.stderr
