@@ -316,7 +316,7 @@ class Plan:
     from_hash: str | None = None
     to_hash: str = ""
     seconds: float = 0.0
-    structural_length: int = 0  # the fewest steps the edit model allows (what ``steps`` has when feasible)
+    structural_length: int = 0  # a lower bound on any plan's length (= length when the best mapping is ordered)
     final: Design | None = field(default=None, repr=False)
 
     @property
@@ -763,8 +763,11 @@ class PlanDocument(_Strict):
     target: EndDoc = Field(alias="to")
     feasible: bool
     length: int = Field(ge=0, description="Number of steps.")
-    fewest_steps: int = Field(ge=0, description="The fewest steps the edit model allows, by structure alone.")
-    exact: bool = Field(description="The mapping search finished: fewest_steps is the minimum.")
+    fewest_steps: int = Field(ge=0, description="No plan under the edit model has fewer steps (by structure "
+                                                "alone: the most connectors any mapping keeps); equal to length "
+                                                "when the best mapping could be ordered feasibly.")
+    exact: bool = Field(description="The mapping search finished (else fewest_steps is the best found within "
+                                    "its budget, not a proven bound).")
     counts: dict[str, int]
     kept_connectors: int = Field(ge=0)
     kept_modules: list[tuple[str, str]] = Field(description="(module of A, module of B) pairs kept in place.")
