@@ -76,3 +76,18 @@ def test_download_the_instructions_of_the_target():
         assert content.startswith("<!DOCTYPE html>")
         assert len(re.findall(r'src="data:image/png;base64,', content)) == 4
         assert "Bill of materials" in content
+
+
+def test_plan_to_an_uploaded_file_and_a_bad_file_changes_nothing():
+    with DesignerHarness(fig4_chain(1)) as h:
+        page = h.page()
+        start = h.session.design
+        content = (EX / "fig3b_ring.json").read_bytes()
+        page._do(lambda: page.client.upload_file("Target file (design or AIM JSON)", "ring.json", content),
+                 "opening the target")
+        assert h.session.design is start  # a target, not an opened design
+        page.press("Plan")
+        assert "To file ring.json" in md(page, "steps**") and "**3 steps** (2 attach, 1 connect)" in md(page, "steps**")
+        why = page._do(lambda: page.client.upload_file("Target file (design or AIM JSON)", "bad.json", b"{"),
+                       "opening a bad target", expect_refusal=True)
+        assert "bad.json" in why and h.session.design is start

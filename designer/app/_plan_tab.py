@@ -1,7 +1,8 @@
 """The Plan tab of a page: the fewest steps from the design to a target, applied one undo step at a time.
 
-The target is an example (the Target dropdown) or the design as it was a
-number of edits ago (the session's undo history); "From empty" plans the
+The target is an example (the Target dropdown), a design or AIM file
+(Target file), or the design as it was a number of edits ago (the session's
+undo history); "From empty" plans the
 assembly of the target instead. Plan shows the number of steps and the
 list; Apply next step makes the next one the current design (one undo step
 each, so Undo walks back), with the step's module marked in the 3-D view
@@ -17,10 +18,12 @@ import numpy as np
 import viser
 
 from ..model import DesignerError, LinkRef, model_of
+from ._events import PageEvent
 from ._markup import Md, add_markdown, esc, show
 from ._page import Page
 
 BEFORE_EDITS = "(the design some edits ago)"
+FROM_FILE = "(the file opened below)"
 MARK = "/plan_step"
 STEPS_SHOWN = 40
 
@@ -30,11 +33,13 @@ class PlanTab:
         self.page = page
         app = page.app
         labels = list(app.example_labels().values())
-        self.target_dd = gui.add_dropdown("Target", [BEFORE_EDITS] + labels, initial_value=BEFORE_EDITS)
+        self.target_dd = gui.add_dropdown("Target", [BEFORE_EDITS, FROM_FILE] + labels, initial_value=BEFORE_EDITS)
         self.back_num = gui.add_number("Edits back", initial_value=1, min=1, step=1,
                                        hint="With the first target: the design as it was this many edits ago")
         self.empty_cb = gui.add_checkbox("From empty", initial_value=False,
                                          hint="Plan the assembly of the target from nothing")
+        self.upload = gui.add_upload_button("Target file (design or AIM JSON)", mime_type="application/json")
+        self.file_target = None  # (design, file name) of the last target file opened
         self.plan_btn = gui.add_button("Plan", hint="The fewest steps from the current design to the target")
         self.summary_md = add_markdown(gui, Md("Pick a target and press **Plan**."))
         self.next_btn = gui.add_button("Apply next step", hint="Make the next step (one undo step)")
@@ -53,6 +58,27 @@ class PlanTab:
         page.on(self.next_btn, lambda: page.run(self._next))
         page.on(self.back_btn, lambda: page.run(self._back))
         page.on(self.dl_btn, lambda: page.download("build.html", self._instructions))
+        upload, cid = self.upload, page.client.client_id
+
+        async def record_upload(event) -> None:
+            if event.client is not None:
+                f = upload.value  # this upload's file, read as it arrives
+                app.events.submit(PageEvent("action", cid, run=lambda: page.run(lambda: self._open_target(f))))
+
+        upload.on_upload(record_upload)
+
+    def _open_target(self, f) -> None:
+        """Read an uploaded file as the target (the design is not changed)."""
+        from ..formats import load
+
+        if f is None:
+            raise DesignerError("the upload arrived empty")
+        session = self.page.app.session
+        d = load(f.content, source=f.name, catalog=session.catalog)
+        session.check_meshes(d, f.name)
+        self.file_target = (d, f.name)
+        self.target_dd.value = FROM_FILE
+        self.page.message(f"target {f.name}: {len(d.modules)} modules; press Plan")
 
     # ------------------------------------------------------------ target
     def _target(self):
@@ -61,6 +87,11 @@ class PlanTab:
         if choice == BEFORE_EDITS:
             n = int(self.back_num.value or 1)
             return app.session.design_before(n), f"the design {n} edit{'s' if n != 1 else ''} ago"
+        if choice == FROM_FILE:
+            if self.file_target is None:
+                raise DesignerError("open a target file first (Target file, below the dropdown)")
+            d, name = self.file_target
+            return d, f"file {name}"
         name = next((k for k, v in app.example_labels().items() if v == choice), None)
         if name is None:
             raise DesignerError(f"no example {choice!r}")
