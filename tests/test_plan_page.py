@@ -91,3 +91,19 @@ def test_plan_to_an_uploaded_file_and_a_bad_file_changes_nothing():
         why = page._do(lambda: page.client.upload_file("Target file (design or AIM JSON)", "bad.json", b"{"),
                        "opening a bad target", expect_refusal=True)
         assert "bad.json" in why and h.session.design is start
+
+
+def test_plan_to_an_explore_result():
+    """A result of the Explore tab's search (one listed as a search lists it: its design document)."""
+    from designer.formats import design_document
+
+    with DesignerHarness(fig4_chain(1)) as h:
+        page = h.page()
+        page.choose("Target", "(an Explore result, by rank)")
+        assert "0 results" in page.press("Plan", expect_refusal=True)
+        ring = load(EX / "fig3b_ring.json")
+        rec = {"hash": canonical_hash(ring), "design": design_document(ring), "targets": []}
+        with h.app.explorer._lock:
+            h.app.explorer._state["results"] = (rec,)
+        page.press("Plan")
+        assert "To search result" in md(page, "steps**") and "**3 steps**" in md(page, "steps**")

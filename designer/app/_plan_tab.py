@@ -1,7 +1,7 @@
 """The Plan tab of a page: the fewest steps from the design to a target, applied one undo step at a time.
 
 The target is an example (the Target dropdown), a design or AIM file
-(Target file), or the design as it was a number of edits ago (the session's
+(Target file), a result of the Explore tab's search (by rank), or the design as it was a number of edits ago (the session's
 undo history); "From empty" plans the
 assembly of the target instead. Plan shows the number of steps and the
 list; Apply next step makes the next one the current design (one undo step
@@ -24,6 +24,7 @@ from ._page import Page
 
 BEFORE_EDITS = "(the design some edits ago)"
 FROM_FILE = "(the file opened below)"
+FROM_EXPLORE = "(an Explore result, by rank)"
 MARK = "/plan_step"
 STEPS_SHOWN = 40
 
@@ -33,9 +34,11 @@ class PlanTab:
         self.page = page
         app = page.app
         labels = list(app.example_labels().values())
-        self.target_dd = gui.add_dropdown("Target", [BEFORE_EDITS, FROM_FILE] + labels, initial_value=BEFORE_EDITS)
+        self.target_dd = gui.add_dropdown("Target", [BEFORE_EDITS, FROM_FILE, FROM_EXPLORE] + labels, initial_value=BEFORE_EDITS)
         self.back_num = gui.add_number("Edits back", initial_value=1, min=1, step=1,
                                        hint="With the first target: the design as it was this many edits ago")
+        self.rank_num = gui.add_number("Result rank", initial_value=1, min=1, step=1,
+                                       hint="With an Explore result: its rank in the Explore tab's table")
         self.empty_cb = gui.add_checkbox("From empty", initial_value=False,
                                          hint="Plan the assembly of the target from nothing")
         self.upload = gui.add_upload_button("Target file (design or AIM JSON)", mime_type="application/json")
@@ -52,7 +55,7 @@ class PlanTab:
         self.applied = 0  # steps of the plan applied
         self.states: list = []  # design before step 1, after step 1, ... (what the session holds at each)
         self._marks: list = []  # this page's scene handles marking the step's module
-        for h in (self.target_dd, self.back_num, self.empty_cb):
+        for h in (self.target_dd, self.back_num, self.rank_num, self.empty_cb):
             page.on(h, lambda: None, "on_update")
         page.on(self.plan_btn, lambda: page.run(self._plan))
         page.on(self.next_btn, lambda: page.run(self._next))
@@ -87,6 +90,15 @@ class PlanTab:
         if choice == BEFORE_EDITS:
             n = int(self.back_num.value or 1)
             return app.session.design_before(n), f"the design {n} edit{'s' if n != 1 else ''} ago"
+        if choice == FROM_EXPLORE:
+            k = int(self.rank_num.value or 1)
+            results = app.explorer.state().results
+            if not 1 <= k <= len(results):
+                raise DesignerError(f"the Explore tab lists {len(results)} results, not a rank {k}"
+                                    + ("" if results else ": start a search there first"))
+            rec = results[k - 1]
+            d, _note = app.explorer.result_design(rec)
+            return d, f"search result {rec['hash'][:8]} (rank {k})"
         if choice == FROM_FILE:
             if self.file_target is None:
                 raise DesignerError("open a target file first (Target file, below the dropdown)")
