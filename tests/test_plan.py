@@ -13,6 +13,8 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from designer.explore import canonical_hash
 from designer.explore._canonical import Assembly, assembly_form
@@ -21,6 +23,7 @@ from designer.formats import load
 from designer.model import Connection, Design, Module, PortRef
 from designer.physics import collisions, load_ratios
 
+from .strategies import tree_designs
 from .test_canonical import one_link_type, test_catalog
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -419,3 +422,20 @@ def test_bad_input_is_refused_naming_what(tmp_path):
     r = subprocess.run([sys.executable, "-m", "designer.cli", "plan", str(EX / "fig4_two_chain.json"), str(f)],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "2 molecules" in r.stderr and "Traceback" not in r.stderr
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(tree_designs(max_modules=5, types=("robmat", "robmat", "platform")),
+       tree_designs(max_modules=5, types=("robmat", "robmat", "platform")), st.randoms(use_true_random=False))
+def test_plan_invariants_on_random_trees(A, B, rng):
+    """Every move has its inverse, so A -> B and B -> A take as many steps; the plan ends at B; a relabelled
+    B changes nothing; each state is one molecule; the length is m_A + m_B - 2 * kept (+2 for a new root)."""
+    p, q = structural_plan(A, B), structural_plan(B, A)
+    assert p.feasible and q.feasible
+    assert p.length == q.length == p.structural_length
+    assert canonical_hash(p.final) == canonical_hash(B)
+    assert structural_plan(A, relabelled(B, rng, symmetric=False)).length == p.length
+    same_root = A.type_of(A.roots[0][0]).name == B.type_of(B.roots[0][0]).name
+    extra = 0 if same_root and p.counts()["remove"] == 0 else 2
+    assert p.length == len(A.connections) + len(B.connections) - 2 * p.kept_connectors + extra
+    assert all(len(s.design.molecules) <= 1 for s in p.steps)
