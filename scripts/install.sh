@@ -24,8 +24,8 @@ for arg in "$@"; do
     *) echo "error: unknown option $arg (use --user for the designer only, or nothing for the developer install)" >&2; exit 2 ;;
   esac
 done
-STEPS=3
-if [ "$MODE" = developer ]; then STEPS=4; fi
+STEPS=4
+if [ "$MODE" = developer ]; then STEPS=5; fi
 START=$SECONDS
 STEP=0
 step() {  # step "what": a numbered line with the time since the start
@@ -96,6 +96,17 @@ if [ "$MODE" = developer ]; then
   elif ! apt_install chromium; then
     echo "note: no apt-get here; install chromium yourself for tests/test_browser.py" >&2
   fi
+fi
+
+# --- Mesa's EGL and software OpenGL, for designer instructions (offscreen pictures) -------
+have_mesa_egl() {
+  ldconfig -p 2>/dev/null | grep -q 'libEGL_mesa.so.0' && ls /usr/lib/*-linux-gnu/dri/swrast_dri.so >/dev/null 2>&1
+}
+step "Mesa's EGL and software OpenGL (apt), for the pictures of designer instructions"
+if have_mesa_egl; then
+  echo "  Mesa's EGL is there already"
+elif ! apt_install libegl1 libegl-mesa0 libgl1-mesa-dri; then
+  echo "note: no apt-get here; install Mesa's EGL (libegl1, libegl-mesa0, libgl1-mesa-dri) for designer instructions" >&2
 fi
 
 # --- the designer (and, for developers, its test tools) -------------------------------

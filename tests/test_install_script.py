@@ -53,8 +53,8 @@ def test_the_developer_install_numbers_its_steps_and_shows_pips_progress(repo):
     r = install(repo)
     assert r.returncode == 0, r.stderr
     steps = [line for line in r.stdout.splitlines() if line.startswith("[")]
-    assert [s[:5] for s in steps] == ["[1/4]", "[2/4]", "[3/4]", "[4/4]"] and all("s so far)" in s for s in steps)
-    assert "chromium" in steps[2] and "test tools" in steps[3]
+    assert [s[:5] for s in steps] == ["[1/5]", "[2/5]", "[3/5]", "[4/5]", "[5/5]"] and all("s so far)" in s for s in steps)
+    assert "chromium" in steps[2] and "EGL" in steps[3] and "test tools" in steps[4]
     assert "Collecting viser==1.1.1" in r.stdout and "Requirement already satisfied" not in r.stdout
     assert (repo / "pip.log").read_text().split("\n")[0] == "install --disable-pip-version-check -e .[test]"
     assert "python -m pytest" in r.stdout
@@ -64,7 +64,7 @@ def test_the_user_install_is_the_designer_only(repo):
     r = install(repo, "--user")
     assert r.returncode == 0, r.stderr
     steps = [line for line in r.stdout.splitlines() if line.startswith("[")]
-    assert [s[:5] for s in steps] == ["[1/3]", "[2/3]", "[3/3]"]
+    assert [s[:5] for s in steps] == ["[1/4]", "[2/4]", "[3/4]", "[4/4]"]
     assert "chromium" not in r.stdout and "pytest" not in r.stdout
     assert (repo / "pip.log").read_text().split("\n")[0] == "install --disable-pip-version-check ."
     assert "designer examples" in r.stdout

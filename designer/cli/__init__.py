@@ -15,6 +15,7 @@
     designer catalog import-timor modules.json -o catalog.json
     designer same A B | canonical FILE | enumerate ... | search TASK.json
     designer examples [--copy DIR]
+    designer plan A B [-o plan.json] | plan --from-empty B | instructions FILE -o build.html
 
 FILE is a design file or an AIM JSON file (bare or full), or an example's
 name (``designer fk fig3b_ring``; ``designer examples`` lists them). Bad input prints
@@ -29,7 +30,7 @@ import argparse
 import sys
 
 from ..model._errors import DesignerError
-from . import _catalog, _design, _examples, _explore, _motion, _physics, _serve
+from . import _catalog, _design, _examples, _explore, _motion, _physics, _plan, _serve
 
 # One usage example (or a few) per command, shown at the end of its --help (issue 25).
 USAGE = {
@@ -52,6 +53,8 @@ USAGE = {
                   "designer enumerate --types robmat,tool --max-modules 3 -o robots.jsonl"],
     "search": ["designer examples --copy ex && designer search ex/tasks/reach_three.json -o results.jsonl"],
     "move": ["designer move fig4_four_chain --to pose.json -o motion.json --simulate    # pose.json: {\"J1_q2\": 0.5}"],
+    "plan": ["designer plan fig4_two_chain fig4_four_chain -o plan.json", "designer plan --from-empty fig3b_ring"],
+    "instructions": ["designer instructions fig5_platforms -o build.html"],
     "examples": ["designer examples", "designer examples --copy my-examples", "designer fk fig3b_ring"],
 }
 
@@ -81,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     _physics.register(add)  # check
     _explore.register(sub, add)  # same, canonical, enumerate, search
     _motion.register(add)  # move
+    _plan.register(add)  # plan, instructions
     _examples.register(sub)  # examples
     for name, sp in sub.choices.items():
         if name in USAGE and not sp.epilog:
