@@ -82,6 +82,7 @@ def register(add) -> None:
     sp = add("instructions", cmd_instructions, "write printable build instructions (one self-contained HTML file: "
                                                "bill of materials, one pictured step per placement, attach or "
                                                "connect)")
-    sp.add_argument("-o", "--output", required=True, metavar="build.html")
+    sp.add_argument("-o", "--output", required=True, metavar="build.html",
+                    help="the HTML file to write (one self-contained file: pictures inline, works offline)")
     sp.add_argument("--width", type=_positive_int, default=480, help="picture width in pixels (default 480)")
     sp.add_argument("--height", type=_positive_int, default=360, help="picture height in pixels (default 360)")
