@@ -133,9 +133,10 @@ def _run_of(catalog, job: EnumerationJob):
     return run
 
 
-def run_part(data, keys, count_only: bool) -> tuple[dict[int, int], list[str]]:
+def run_part(data, keys, count_only: bool) -> tuple[dict[int, int], bytes]:
     """The robots below the trees ``keys``: their counts and (unless
-    ``count_only``) their lines sorted by hash. ``data`` is (catalog, job)."""
+    ``count_only``) their lines sorted by hash, as one UTF-8 text (one value
+    for Dask to send, not a list of a hundred thousand). ``data`` is (catalog, job)."""
     catalog, job = data
     run = _run_of(catalog, job)
     counts: dict[int, int] = {}
@@ -146,8 +147,12 @@ def run_part(data, keys, count_only: bool) -> tuple[dict[int, int], list[str]]:
             counts[n] = counts.get(n, 0) + 1
             if not count_only:
                 lines.append(robot_line(r, catalog, job.metrics))
+    return counts, _text(lines)
+
+
+def _text(lines: list[str]) -> bytes:
     lines.sort()
-    return counts, lines
+    return "".join(x + "\n" for x in lines).encode()
 
 
 def _catalog_digest(catalog, types) -> str:
@@ -213,8 +218,8 @@ class _Parts:
         except (OSError, ValueError):
             return None
 
-    def store(self, i: int, counts: dict[int, int], lines: list[str]):
-        _write_atomic(self.path(i), "".join(x + "\n" for x in lines))
+    def store(self, i: int, counts: dict[int, int], text: bytes):
+        _write_atomic(self.path(i), text)
         _write_atomic(self.folder / f"part-{i:05d}.done", json.dumps({str(k): v for k, v in sorted(counts.items())}))
 
     def merge(self, out: TextIO, n_parts: int):
@@ -240,9 +245,9 @@ class _Parts:
             pass  # something else was put there: left alone
 
 
-def _write_atomic(path: Path, text: str):
+def _write_atomic(path: Path, text: str | bytes):
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w") as f:
+    with open(tmp, "wb" if isinstance(text, bytes) else "w") as f:
         f.write(text)
     os.replace(tmp, path)
 
@@ -334,9 +339,9 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
     res.parts_done = res.parts_resumed = len(before)
     bar = _Bar(n_parts, before, show)
 
-    def finished(i: int, counts: dict[int, int], lines: list[str]):
+    def finished(i: int, counts: dict[int, int], text: bytes):
         if parts is not None:
-            parts.store(i, counts, lines)
+            parts.store(i, counts, text)
         for n, v in counts.items():
             res.counts[n] = res.counts.get(n, 0) + v
         res.parts_done += 1
@@ -357,8 +362,7 @@ def run_enumeration(catalog, job: EnumerationJob, output: str | Path | None = No
                 counts: dict[int, int] = {}
                 for r in above:
                     counts[len(r.types)] = counts.get(len(r.types), 0) + 1
-                lines = [] if count_only else sorted(robot_line(r, catalog, job.metrics) for r in above)
-                finished(0, counts, lines)
+                finished(0, counts, b"" if count_only else _text([robot_line(r, catalog, job.metrics) for r in above]))
             # In a shuffled (fixed) order: subtrees differ in size along the cut, and a random sample of them
             # makes the running estimate fair. The output is merged by hash, so the order changes nothing.
             random.Random(0).shuffle(rest)
@@ -441,8 +445,8 @@ def _on_dask(cluster, catalog, job, groups, todo, count_only, finished):
                 time.sleep(0.05)
                 continue
             for fut in ready:
-                counts, lines = fut.result()
-                finished(index[fut.key], counts, lines)
+                counts, text = fut.result()
+                finished(index[fut.key], counts, text)
                 fut.release()
                 nxt = next(it, None)
                 if nxt is not None:
