@@ -200,3 +200,16 @@ def test_progress_is_shown_on_a_terminal_by_default(tmp_path):
     assert "enumerating" in text and "1,657 robots" in text
     q = cli("enumerate", "--types", "robmat", "--max-modules", "3", "--twists", "0", "--count")  # not a terminal
     assert "enumerating" not in q.stderr
+
+
+def test_a_running_scheduler_gets_the_parts_and_the_bytes_are_the_same(tmp_path):
+    from dask.distributed import LocalCluster
+
+    lc = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp://", host="127.0.0.1",
+                      dashboard_address="127.0.0.1:0")
+    try:
+        res = run_enumeration(CAT, JOB, tmp_path / "s.jsonl", scheduler=lc.scheduler_address, progress=False)
+    finally:
+        lc.close()
+    run_enumeration(CAT, JOB, tmp_path / "here.jsonl", progress=False)
+    assert res.written == 2256 and (tmp_path / "s.jsonl").read_bytes() == (tmp_path / "here.jsonl").read_bytes()
