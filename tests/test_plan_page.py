@@ -25,7 +25,7 @@ def test_plan_to_an_example_and_apply_it_step_by_step():
         page = h.page()
         start = h.session.design
         page.choose("Target", four_chain_label(h))
-        page.press("Plan")
+        page.press("Plan the steps")
         summary = md(page, "steps**")
         assert "**2 steps** (2 attach)" in summary and "applied 0 of 2" in summary
         assert "attach m3 (robmat) by its port 1 to port 1 of m2" in md(page, "1. **→** ")
@@ -47,9 +47,9 @@ def test_a_changed_design_is_not_stepped_on():
     with DesignerHarness(fig4_chain(1)) as h:
         page = h.page()
         page.choose("Target", four_chain_label(h))
-        page.press("Plan")
+        page.press("Plan the steps")
         h.session.remove("m2")
-        assert "press Plan again" in page.press("Apply next step", expect_refusal=True)
+        assert "press Plan the steps again" in page.press("Apply next step", expect_refusal=True)
         assert len(h.session.design.modules) == 1
 
 
@@ -60,7 +60,7 @@ def test_plan_back_to_the_design_some_edits_ago():
         h.session.attach("robmat", 1, ("m4", 1), twist=2)
         h.session.attach("robmat", 4, ("m5", 4))
         page.choose("Edits back", 2)
-        page.press("Plan")
+        page.press("Plan the steps")
         assert "**2 steps** (2 detach)" in md(page, "steps**")
         page.press("Apply next step")
         page.press("Apply next step")
@@ -71,7 +71,7 @@ def test_download_the_instructions_of_the_target():
     with DesignerHarness(fig4_chain(1)) as h:
         page = h.page()
         page.choose("Target", four_chain_label(h))
-        page.press("Plan")
+        page.press("Plan the steps")
         content = page.download("Download instructions").decode()
         assert content.startswith("<!DOCTYPE html>")
         assert len(re.findall(r'src="data:image/png;base64,', content)) == 4
@@ -86,7 +86,7 @@ def test_plan_to_an_uploaded_file_and_a_bad_file_changes_nothing():
         page._do(lambda: page.client.upload_file("Target file (design or AIM JSON)", "ring.json", content),
                  "opening the target")
         assert h.session.design is start  # a target, not an opened design
-        page.press("Plan")
+        page.press("Plan the steps")
         assert "To file ring.json" in md(page, "steps**") and "**3 steps** (2 attach, 1 connect)" in md(page, "steps**")
         why = page._do(lambda: page.client.upload_file("Target file (design or AIM JSON)", "bad.json", b"{"),
                        "opening a bad target", expect_refusal=True)
@@ -100,10 +100,10 @@ def test_plan_to_an_explore_result():
     with DesignerHarness(fig4_chain(1)) as h:
         page = h.page()
         page.choose("Target", "(an Explore result, by rank)")
-        assert "0 results" in page.press("Plan", expect_refusal=True)
+        assert "0 results" in page.press("Plan the steps", expect_refusal=True)
         ring = load(EX / "fig3b_ring.json")
         rec = {"hash": canonical_hash(ring), "design": design_document(ring), "targets": []}
         with h.app.explorer._lock:
             h.app.explorer._state["results"] = (rec,)
-        page.press("Plan")
+        page.press("Plan the steps")
         assert "To search result" in md(page, "steps**") and "**3 steps**" in md(page, "steps**")

@@ -3,7 +3,7 @@
 The target is an example (the Target dropdown), a design or AIM file
 (Target file), a result of the Explore tab's search (by rank), or the design as it was a number of edits ago (the session's
 undo history); "From empty" plans the
-assembly of the target instead. Plan shows the number of steps and the
+assembly of the target instead. Plan the steps shows the number of steps and the
 list; Apply next step makes the next one the current design (one undo step
 each, so Undo walks back), with the step's module marked in the 3-D view
 (a red box and a label, this page only); Step back undoes the last applied
@@ -43,8 +43,8 @@ class PlanTab:
                                          hint="Plan the assembly of the target from nothing")
         self.upload = gui.add_upload_button("Target file (design or AIM JSON)", mime_type="application/json")
         self.file_target = None  # (design, file name) of the last target file opened
-        self.plan_btn = gui.add_button("Plan", hint="The fewest steps from the current design to the target")
-        self.summary_md = add_markdown(gui, Md("Pick a target and press **Plan**."))
+        self.plan_btn = gui.add_button("Plan the steps", hint="The fewest steps from the current design to the target")
+        self.summary_md = add_markdown(gui, Md("Pick a target and press **Plan the steps**."))
         self.next_btn = gui.add_button("Apply next step", hint="Make the next step (one undo step)")
         self.back_btn = gui.add_button("Step back", color="gray", hint="Undo the last step applied")
         self.dl_btn = gui.add_button("Download instructions", color="gray", icon=viser.Icon.DOWNLOAD,
@@ -81,7 +81,7 @@ class PlanTab:
         session.check_meshes(d, f.name)
         self.file_target = (d, f.name)
         self.target_dd.value = FROM_FILE
-        self.page.message(f"target {f.name}: {len(d.modules)} modules; press Plan")
+        self.page.message(f"target {f.name}: {len(d.modules)} modules; press Plan the steps")
 
     # ------------------------------------------------------------ target
     def _target(self):
@@ -158,13 +158,13 @@ class PlanTab:
     def _next(self) -> None:
         p = self.plan
         if p is None or not p.feasible:
-            raise DesignerError("press Plan first (and find a feasible plan)")
+            raise DesignerError("press Plan the steps first (and find a feasible plan)")
         if self.applied >= p.length:
             raise DesignerError("every step of the plan is applied")
         session = self.page.app.session
         expected = self.states[self.applied]
         if expected is not None and session.design is not expected:
-            raise DesignerError("the design changed since the plan was made: press Plan again")
+            raise DesignerError("the design changed since the plan was made: press Plan the steps again")
         s = p.steps[self.applied]
         session.replace(s.design, f"plan step {self.applied + 1}: {s.describe()}")
         self.states[self.applied + 1] = session.design
