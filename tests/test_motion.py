@@ -259,3 +259,16 @@ def test_mujoco_servos_saturate_where_the_torque_check_refuses():
     assert not mo.feasible
     sim = track_in_mujoco(mo, _mjcf(d))
     assert not sim["ok"] and "J1_q2" in sim["saturated"]
+
+
+def test_move_simulate_adds_the_tracking_check(tmp_path):
+    pytest.importorskip("mujoco")
+    rc, out, err, path = _move(tmp_path, ROOT / "examples/improv_arm.json", "--target", "L14=-0.4,-0.38,0.65",
+                               "--simulate")
+    assert rc == 0, err
+    rep = json.loads(path.read_text())
+    jsonschema.validate(rep, SCHEMA)
+    sim = rep["simulation"]
+    assert sim["ok"] and sim["saturated"] == [] and 0.0 < sim["max_tracking_error_rad"] < 0.05
+    assert "kp = effort / 0.05 rad" in sim["gains"]
+    assert json.loads(out)["simulation"]["message"].startswith("simulation: no servo saturates")
