@@ -70,6 +70,8 @@ def test_plan_a_stored_goal_scrub_play_and_an_edit_clears_it():
         k = int(np.searchsorted(motion.t, t))
         np.testing.assert_allclose(_figure_points(page), _expected_figure(d, motion.q[k]), atol=1e-5)
         np.testing.assert_allclose(h.session.design.q_vector(), Q0)  # the design did not move
+        pts = np.asarray(page.client.scene_node(JOINTS).props["points"], dtype=float).reshape(-1, 3)
+        assert pts.shape == (len(names), 3)  # a point on each axis
         assert not page.client.has_scene_node(FIRST)  # nothing exceeds
         # Play runs to the end in real time and stops (no Loop).
         page.choose("Time (s)", 0.0)

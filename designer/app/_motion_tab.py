@@ -228,6 +228,7 @@ class MotionTab:
             rows.append(Md("| ") + esc(n) + Md(f" | {j['peak_torque_nm']:.3g} N m | {eff} | {frac} |"))
         notes = [esc(x) for x in rep["notes"]]
         show(self.status_md, Md("\n\n").join(lines + [Md("\n").join(rows)] + notes))
+        self._precompute(result)
         self.time_sl.max = max(0.01, result.duration)
         self.time_sl.value = 0.0
         self.time_sl.disabled = False
@@ -259,42 +260,35 @@ class MotionTab:
                                "servo cannot give it."))
 
     # ------------------------------------------------------------- play
-    def _figure(self, q: np.ndarray):
-        model = model_of(self.motion.design)
-        P = model.fk(q)
-        seg = [(P[p, :3, 3], P[i, :3, 3]) for i, p in enumerate(model.parent) if p >= 0]
-        return model, P, np.array(seg, dtype=np.float32).reshape(-1, 2, 3)
+    def _precompute(self, motion) -> None:
+        """The figure at every sample, once per plan: link-to-link segments and a point on each
+        axis near the link that owns it (from the world screws: one batched walk)."""
+        from ..physics._statics import _mass_model, _world_screws
 
-    def _joint_points(self, model, q) -> np.ndarray:
-        """A point on each axis, near the link that owns it (in axis order)."""
-        from ..kinematics import space_jacobian
-
-        P = model.fk(q)
-        out = np.zeros((model.n_axes, 3))
-        for i in range(model.n_links):
-            for a in model.qidx[i]:
-                if a < 0:
-                    continue
-                S = space_jacobian(model, q, i)[:, a]
-                w, v = S[:3], S[3:]
-                o = P[i, :3, 3]
-                if np.linalg.norm(w) > 0.5:
-                    p0 = np.cross(w, v)
-                    out[a] = p0 + w * float(w @ (o - p0))
-                else:
-                    out[a] = o
-        return out
+        model = model_of(motion.design)
+        Q = np.ascontiguousarray(motion.q)
+        P = model.fk(Q)
+        kids = np.array([i for i, p in enumerate(model.parent) if p >= 0], dtype=np.int64)
+        pos = P[..., :3, 3]  # (B, n_links, 3)
+        self._segs = np.stack([pos[:, model.parent[kids]], pos[:, kids]], axis=2).astype(np.float32)
+        mm = _mass_model(motion.design)
+        S = _world_screws(model, Q, P, mm.screw_links)  # (B, 6, n_axes)
+        w, v = np.transpose(S[:, :3], (0, 2, 1)), np.transpose(S[:, 3:], (0, 2, 1))
+        o = pos[:, mm.axis_link]  # the owning link's origin (B, n_axes, 3)
+        rev = np.linalg.norm(w, axis=2, keepdims=True) > 0.5
+        p0 = np.cross(w, v)
+        on_axis = p0 + w * np.einsum("bij,bij->bi", w, o - p0)[..., None]
+        self._pts = np.where(rev, on_axis, o).astype(np.float32)
 
     def _show_at(self, t: float) -> None:
         mo = self.motion
         if mo is None:
             return
         k = int(np.clip(np.searchsorted(mo.t, t), 0, len(mo.t) - 1))
-        model, P, seg = self._figure(mo.q[k])
         scene = self.panel.client.scene
-        if len(seg):
-            self._nodes["figure"] = scene.add_line_segments(FIGURE, seg, FIGURE_COLOR, thickness=0.006)
-        pts = self._joint_points(model, mo.q[k]).astype(np.float32)
+        if self._segs.shape[1]:
+            self._nodes["figure"] = scene.add_line_segments(FIGURE, self._segs[k], FIGURE_COLOR, thickness=0.006)
+        pts = self._pts[k]
         over = self._over_at(k)
         colors = np.tile(np.array(FIGURE_COLOR, dtype=np.uint8), (len(pts), 1))
         colors[over] = OVER_COLOR
@@ -315,9 +309,9 @@ class MotionTab:
             return
         first = min(v, key=lambda x: x["first_t"])
         k = int(np.searchsorted(mo.t, first["first_t"]))
-        _model, _P, seg = self._figure(mo.q[k])
-        if len(seg):
-            self._nodes["first"] = self.panel.client.scene.add_line_segments(FIRST, seg, OVER_COLOR, thickness=0.004)
+        if self._segs.shape[1]:
+            self._nodes["first"] = self.panel.client.scene.add_line_segments(FIRST, self._segs[k], OVER_COLOR,
+                                                                             thickness=0.004)
 
     def _scrubbed(self) -> None:
         if self.motion is not None:
