@@ -65,7 +65,7 @@ def test_plan_a_stored_goal_scrub_play_and_an_edit_clears_it():
         sl = page.client.gui_by_label("Time (s)")
         assert sl.props["max"] >= motion.duration - 1e-9 and not sl.props["disabled"]
         np.testing.assert_allclose(_figure_points(page), _expected_figure(d, Q0), atol=1e-5)
-        t = round(motion.duration / 2, 2)
+        t = round(motion.duration / 2, 1)
         page.choose("Time (s)", t)
         k = int(np.searchsorted(motion.t, t))
         np.testing.assert_allclose(_figure_points(page), _expected_figure(d, motion.q[k]), atol=1e-5)
@@ -78,8 +78,8 @@ def test_plan_a_stored_goal_scrub_play_and_an_edit_clears_it():
         page._set_checkbox("Play", True)
         page.client.wait_for(lambda: page.client.gui_by_label("Play").value is False,
                              timeout=motion.duration + 30.0, message="the end of playing")
-        page.client.wait_for(lambda: abs(page.client.gui_by_label("Time (s)").value - round(motion.duration, 2))
-                             < 0.011, timeout=10.0, message="the slider at the end")
+        page.client.wait_for(lambda: abs(page.client.gui_by_label("Time (s)").value - round(motion.duration, 1))
+                             < 0.051, timeout=10.0, message="the slider at the end")
         np.testing.assert_allclose(_figure_points(page), _expected_figure(d, motion.q[-1]), atol=1e-5)
         # Any edit clears the plan, its chart and figure.
         page.move_slider(names[0], 10.0)
@@ -108,12 +108,15 @@ def test_a_move_that_needs_too_much_torque_shows_the_joint_in_red():
         # the red figure at the first moment a joint exceeds
         np.testing.assert_allclose(np.asarray(page.client.scene_node(FIRST).props["points"], dtype=float)
                                    .reshape(-1, 2, 3), _expected_figure(d, motion.q[k]), atol=1e-5)
-        t = round(float(motion.t[k]), 2)
+        t = round(float(motion.t[k]), 1)
+        k = int(np.searchsorted(motion.t, t))  # the sample the slider's step lands on
         if t != page.client.gui_by_label("Time (s)").value:  # (the figure shows t = 0 after planning)
             page.choose("Time (s)", t)
         colors = np.asarray(page.client.scene_node(JOINTS).props["colors"]).reshape(-1, 3)
         red = [names[i] for i in np.flatnonzero((colors == (230, 30, 30)).all(axis=1))]
-        assert "J1_q2" in red
+        over = [n for i, n in enumerate(names) if abs(motion.tau[k, i]) > motion.limits[n]["effort"]]
+        assert red == over  # red exactly where the torque exceeds the effort at that moment
+        assert "J1_q2" in red or first != 0.0
 
 
 def test_the_goal_can_be_a_task_target_for_the_end_effector():

@@ -34,6 +34,7 @@ methods run on the app's worker with the session lock held.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -48,6 +49,7 @@ JOINTS = "/motion/joints"
 OVER = "/motion/over"
 FIRST = "/motion/first_over"
 PLAY_FPS = 15.0
+TIME_STEP = 0.1  # s: the scrub slider's step (the panel's sliders keep one decimal and half-unit ends)
 NO_GOAL = "(choose a goal)"
 TOOL_POINT = "the end-effector at the point below"
 TASK_PREFIX = "the end-effector at task target "
@@ -85,7 +87,8 @@ class MotionTab:
             self.plan_btn = gui.add_button("Plan", hint="Plan a collision-free move, time it to the servos and "
                                                         "check every joint's torque (off the edit path)")
             self.status_md = add_markdown(gui, Md("**Plan**: none."))
-            self.time_sl = gui.add_slider("Time (s)", min=0.0, max=1.0, step=0.01, initial_value=0.0, disabled=True)
+            self.time_sl = gui.add_slider("Time (s)", min=0.0, max=1.0, step=TIME_STEP, initial_value=0.0,
+                                         disabled=True)
             self.play_cb = gui.add_checkbox("Play", False, disabled=True, hint="Play the move in real time")
             self.loop_cb = gui.add_checkbox("Loop", False, hint="Start again at the end")
             self.chart_md = add_markdown(gui, Md(""))
@@ -229,7 +232,7 @@ class MotionTab:
         notes = [esc(x) for x in rep["notes"]]
         show(self.status_md, Md("\n\n").join(lines + [Md("\n").join(rows)] + notes))
         self._precompute(result)
-        self.time_sl.max = max(0.01, result.duration)
+        self.time_sl.max = max(0.5, math.ceil(result.duration * 2.0) / 2.0)  # half-unit ends, as every slider
         self.time_sl.value = 0.0
         self.time_sl.disabled = False
         self.play_cb.disabled = False
@@ -341,7 +344,7 @@ class MotionTab:
                 t = T
                 self._playing_since = None
                 self.play_cb.value = False
-        self.time_sl.value = round(min(t, T), 2)
+        self.time_sl.value = round(min(t, T), 1)
         self._show_at(t)
         if self._playing_since is not None:
             self.app.events.schedule(("motion-play", self.panel.client.client_id), 1.0 / PLAY_FPS,
