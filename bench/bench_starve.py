@@ -10,6 +10,9 @@ page does one thing in a loop, as fast as it can:
   the designer reads and refuses), waiting only for viser's byte acks;
 * ``attach``: clicks a free port, then Attach as fast as the socket takes it
   (thousands of clicks a second), without waiting for any answer;
+* ``sliders``: moves its first two sliders, alternately, as fast as the
+  socket takes it, without waiting for any answer (issue 24, item 3);
+* ``slider``: moves its first slider the same way;
 * ``search``: presses Start search every 20 ms (one search runs, the other
   presses are refused);
 * ``workspace``: sets Workspace samples to the maximum and presses Sample
@@ -42,7 +45,7 @@ import numpy as np
 
 from designer.testing import DesignerHarness, DesignerPage
 
-PHASES = ("quiet", "upload", "attach", "search", "workspace")
+PHASES = ("quiet", "upload", "attach", "sliders", "slider", "search", "workspace")
 LOST_S = 5.0
 
 
@@ -99,6 +102,16 @@ def hostile_loop(kind: str, page: DesignerPage, stop: threading.Event, sent: lis
                     break
                 c.click_button("Attach", force=True)
                 sent[0] += 1
+        return
+    if kind in ("slider", "sliders"):
+        names = page.harness.session.design.layout.axis_names
+        els = [c.gui_by_label(a, type="slider") for a in names[1:3 if kind == "sliders" else 2]]
+        k = 0
+        while not stop.is_set():
+            for _ in range(200):
+                c.set_gui_value(els[k % len(els)], round((k % 100) * 0.4 - 20.0, 1))
+                k += 1
+            sent[0] += 200
         return
     if kind == "search":
         while not stop.is_set():

@@ -105,6 +105,7 @@ class DesignerApp:
         with guarded_server(self.access):
             self.server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
         self.access.port = self.server.get_port
+        self.access.bind_uploads(self.server, self._upload_refused)  # uploads stopped while arriving (_guard)
         self.server.gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
         # A hidden counter shared by every page, bumped after each handled
         # event: it travels on the shared stream after the scene changes the
@@ -241,6 +242,18 @@ class DesignerApp:
 
         self.events.schedule(("overflow", cid), 0.5, tell)
 
+    def _upload_refused(self, cid: int, why: str) -> None:
+        """An upload was stopped while arriving (over the file limit, more than
+        it announced, or past the page's bound on uploads in flight): say so."""
+
+        def tell() -> None:
+            with self.session.lock:
+                panel = self._panels.get(cid)
+                if panel is not None:
+                    panel.message(why, error=True)
+
+        self.events.schedule(("upload-refused", cid), 0.0, tell)
+
     def _port_clicked(self, event, module: str, port: int) -> None:
         if event.client is not None:
             self.events.submit(PageEvent("action", event.client.client_id,
@@ -265,7 +278,10 @@ class DesignerApp:
                     self._apply_sliders(run)
                 else:
                     self._apply_one(run[-1])  # a run of drags of one handle: the newest
-            acks = Counter(ev.client_id for ev in run if ev.acknowledge)
+            acks = Counter()
+            for ev in run:  # a move counts with the later moves of its slider folded into it (EventWorker)
+                if ev.acknowledge:
+                    acks[ev.client_id] += 1 + ev.merged
             if acks and run[0].kind != "slider" and not self.session.durable():
                 self._flush()  # the pages see the edit at once; its acknowledgement waits for the disk
                 if not self.session.wait_durable(DURABLE_WAIT_S):

@@ -19,7 +19,13 @@ round, every page's queued moves but at most one action (a click, an
 upload) of each page, in arrival order; the rest of a page's events wait
 for the next round, in their order. At most ``MAX_WAITING_ACTIONS`` actions
 of one page wait; more are dropped and ``on_overflow(client_id, dropped)``
-says so (the page is told). An action may carry a ``prepare`` step (an
+says so (the page is told). A page's moves are bounded too: a move of the
+slider (or handle) the page's newest queued event already moves replaces
+that event's value (``merged`` counts the moves folded in, each
+acknowledged), so a page dragging one slider as fast as its socket allows
+keeps one event queued; at most ``MAX_WAITING_MOVES`` moves of one page
+wait (a page alternating between sliders), more are dropped and the page
+is told like for actions. An action may carry a ``prepare`` step (an
 upload's reading and checking) that runs on a thread of its own, without
 any lock; the action is applied, in its page's order, once it is ready, and
 meanwhile the other pages' events go on.
@@ -39,6 +45,10 @@ JOB_START_DELAY_S = 0.03
 MAX_WAITING_ACTIONS = 32
 """Actions (clicks, uploads) of one page that may wait to be applied; more
 are dropped, and the page is told (docs/limits.md)."""
+MAX_WAITING_MOVES = 256
+"""Slider moves and handle drags of one page that may wait, once merged
+(consecutive moves of one slider are one); more are dropped, and the page is
+told (docs/limits.md)."""
 
 
 @dataclass(eq=False)
@@ -54,6 +64,7 @@ class PageEvent:
     extra: dict = field(default_factory=dict)
     prepare: Callable[[], Any] | None = None  # "action": work done off the worker, before ``run``
     ready: bool = True  # False while ``prepare`` runs
+    merged: int = 0  # "slider", "drag": later moves folded into this one (acknowledged with it)
 
 
 class EventWorker:
@@ -67,11 +78,15 @@ class EventWorker:
 
     def __init__(self, handle: Callable[[Sequence[PageEvent]], None], *, name: str = "designer-events",
                  on_overflow: Callable[[int, int], Any] | None = None,
-                 max_waiting_actions: int = MAX_WAITING_ACTIONS):
+                 max_waiting_actions: int = MAX_WAITING_ACTIONS, max_waiting_moves: int = MAX_WAITING_MOVES):
         self._handle = handle
         self._on_overflow = on_overflow
         self.max_waiting_actions = max_waiting_actions
+        self.max_waiting_moves = max_waiting_moves
         self._waiting_actions: dict[int, int] = {}  # client -> actions queued
+        self._waiting_moves: dict[int, int] = {}  # client -> moves queued (after merging)
+        self._newest: dict[int, PageEvent] = {}  # client -> its newest event still queued
+        self.merged = 0  # moves folded into a queued one
         self._dropped: dict[int, int] = {}  # client -> actions dropped since it was last told
         self.dropped = 0
         self._prepare_pool = None
@@ -105,14 +120,36 @@ class EventWorker:
                     self._waiting_actions[cid] = self._waiting_actions.get(cid, 0) + 1
                     event = self._start_prepare(event)
                     self._queue.append(event)
+            elif event.kind in ("slider", "drag"):
+                cid = event.client_id
+                last = self._newest.get(cid)
+                if last is not None and last.kind == event.kind and last.key == event.key and cid >= 0:
+                    # The page moves the same slider again before its last move was
+                    # taken: the newest value replaces it (merge_slider_runs would
+                    # keep only the newest anyway), acknowledged for both.
+                    last.value, last.run = event.value, event.run
+                    last.extra = dict(event.extra)
+                    last.merged += 1 + event.merged if event.acknowledge else event.merged
+                    self.merged += 1
+                    self._cond.notify()
+                    return
+                if self._waiting_moves.get(cid, 0) >= self.max_waiting_moves:
+                    self.dropped += 1
+                    n = self._dropped[cid] = self._dropped.get(cid, 0) + 1
+                    if n == 1:
+                        tell = cid
+                else:
+                    self._waiting_moves[cid] = self._waiting_moves.get(cid, 0) + 1
+                    self._queue.append(event)
+                    k = (cid, event.key)
+                    self._pending[k] = self._pending.get(k, 0) + 1
             else:
                 self._queue.append(event)
-            if event.kind in ("slider", "drag"):
-                k = (event.client_id, event.key)
-                self._pending[k] = self._pending.get(k, 0) + 1
+            if self._queue and self._queue[-1] is event:
+                self._newest[event.client_id] = event
             self._cond.notify()
         if tell is not None and self._on_overflow is not None:
-            self._on_overflow(tell, self.max_waiting_actions)
+            self._on_overflow(tell, self.max_waiting_actions if event.kind == "action" else self.max_waiting_moves)
 
     def take_dropped(self, client_id: int) -> int:
         """How many actions of the page were dropped since this was last asked (and forget them)."""
@@ -279,6 +316,14 @@ class EventWorker:
                 keep.append(ev)
                 continue
             batch.append(ev)
+            if self._newest.get(cid) is ev:
+                del self._newest[cid]  # taken: a later move of the page is queued anew
+            if ev.kind in ("slider", "drag"):
+                n = self._waiting_moves.get(cid, 0) - 1
+                if n > 0:
+                    self._waiting_moves[cid] = n
+                else:
+                    self._waiting_moves.pop(cid, None)
             if ev.kind == "action" and cid >= 0:
                 held.add(cid)
                 n = self._waiting_actions.get(cid, 0) - 1
@@ -313,6 +358,8 @@ class EventWorker:
             self._stopped = True
             self._queue.clear()
             self._waiting_actions.clear()
+            self._waiting_moves.clear()
+            self._newest.clear()
             self._cond.notify_all()
         if self._thread is not threading.current_thread():
             self._thread.join(timeout)

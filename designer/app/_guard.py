@@ -55,6 +55,7 @@ import ipaddress
 import secrets
 import threading
 import urllib.parse
+import weakref
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator
@@ -118,6 +119,35 @@ class AccessPolicy:
     allowed_origins: frozenset[str] = frozenset()
     port: Callable[[], int] = field(default=lambda: 0, repr=False)
     refusals: int = 0  # how many requests were refused (for tests and logs)
+    uploads_refused: int = 0  # uploads stopped while arriving (over the file limit or the per-page bound)
+    _server: Any = field(default=None, repr=False)
+    _tell: Callable[[int, str], Any] | None = field(default=None, repr=False)
+
+    def bind_uploads(self, server: Any, tell: Callable[[int, str], Any]) -> None:
+        """Uploads refused while arriving (see :func:`_guarded_consumer`) are
+        forgotten by ``server`` (a ViserServer) and ``tell(client_id, why)``
+        says so to the page."""
+        self._server, self._tell = server, tell
+
+    def upload_refused(self, connection: Any, transfer: str, why: str) -> None:
+        self.uploads_refused += 1
+        server = self._server
+        if server is None:
+            return
+        live = getattr(getattr(server, "_websock_server", None), "_live_connections", {}) or {}
+        cid = next((c for c, conn in list(live.items()) if conn is connection), None)
+        # viser 1.1.1 keeps an upload's parts in the GUI API of its button (the
+        # server's, or the page's own for a page's button) until the last arrives.
+        guis = [getattr(server, "gui", None)]
+        client = server.get_clients().get(cid) if cid is not None else None
+        if client is not None:
+            guis.append(client.gui)
+        for gui in guis:
+            states = getattr(gui, "_current_file_upload_states", None)
+            if isinstance(states, dict):
+                states.pop(transfer, None)
+        if cid is not None and self._tell is not None:
+            self._tell(int(cid), why)
 
     @property
     def cookie_name(self) -> str:
@@ -235,9 +265,14 @@ def _guarded_serve(handler, *args, process_request=None, **kwargs):
         refusal = policy.check(connection, request)
         if refusal is not None:
             return policy.with_security_headers(refusal)
+        _policy_of[connection] = policy  # its uploads are bounded by the consumer (_guarded_consumer)
         response = process_request(connection, request) if process_request is not None else None
         return None if response is None else policy.with_security_headers(response)
 
+    # A frame is at most a little more than an upload part (viser's page sends
+    # 512 KiB parts), not viser's 50 MiB: what one connection makes the server
+    # buffer before the consumer sees it stays small.
+    kwargs["max_size"] = min(kwargs.get("max_size") or MAX_FRAME_BYTES, MAX_FRAME_BYTES)
     return websockets.asyncio.server.serve(handler, *args, process_request=check_then_serve, **kwargs)
 
 
@@ -308,12 +343,112 @@ class _MalformedLog:
 malformed_log = _MalformedLog()
 
 
+MAX_MESSAGES_PER_S = 400.0
+"""Messages one connection may send per second (a burst of as many), read
+further only as they fall due: a page dragging a slider and the camera sends
+about 120 a second; a page that floods is slowed down on its own socket
+(TCP pushes back on its sender) instead of taking viser's event loop, and
+through the GIL the event worker, from every other page."""
+
+
+class _Pace:
+    """A token bucket: ``wait()`` is how long to wait before the next message."""
+
+    def __init__(self, rate: float):
+        import time
+
+        self.rate = rate
+        self.tokens = rate
+        self.t = time.monotonic()
+
+    def wait(self) -> float:
+        import time
+
+        now = time.monotonic()
+        self.tokens = min(self.rate, self.tokens + (now - self.t) * self.rate)
+        self.t = now
+        self.tokens -= 1.0
+        return 0.0 if self.tokens >= 0.0 else -self.tokens / self.rate
+
+
+MAX_FRAME_BYTES = 2 * 1024 * 1024
+"""Largest websocket frame a page may send (viser's page sends uploads in
+512 KiB parts; every other message is small)."""
+MAX_UPLOAD_IN_FLIGHT_BYTES = 2 * 16 * 1024 * 1024
+"""Bytes of unfinished uploads one connection may have announced at once:
+two files at the size limit (``limits.file_bytes``)."""
+
+_policy_of: "weakref.WeakKeyDictionary[Any, AccessPolicy]" = weakref.WeakKeyDictionary()
+
+
+class _Uploads:
+    """One connection's uploads as they arrive: each announced size within
+    ``limits.file_bytes``, no upload sending more than it announced, at most
+    ``MAX_UPLOAD_IN_FLIGHT_BYTES`` announced and unfinished at once.
+    ``admit(message)`` says whether viser may have the message; a refusal
+    (the reason) is given once per upload, whose later parts are dropped."""
+
+    def __init__(self):
+        self.open: dict[str, list] = {}  # transfer -> [announced bytes, bytes passed on, file name]
+        self.refused: set[str] = set()
+        self.in_flight = 0
+
+    def admit(self, message: Any) -> tuple[bool, str | None, str | None]:
+        """(pass it on, the transfer refused now or None, why)."""
+        from ..model._limits import limits
+
+        kind = type(message).__name__
+        if kind == "FileTransferStartUpload":
+            t, size, name = message.transfer_uuid, int(message.size_bytes), str(message.filename)[:80]
+            if size > limits.file_bytes:
+                self.refused.add(t)
+                return False, t, (f"{name}: the file is {size} bytes; at most {limits.file_bytes} bytes are read "
+                                  "(docs/limits.md), so the upload was stopped")
+            if self.in_flight + size > MAX_UPLOAD_IN_FLIGHT_BYTES:
+                self.refused.add(t)
+                return False, t, (f"{name}: this page is sending other uploads ({self.in_flight} bytes so far "
+                                  f"announced, at most {MAX_UPLOAD_IN_FLIGHT_BYTES} at once); wait for them to finish")
+            self.open[t] = [size, 0, name]
+            self.in_flight += size
+            return True, None, None
+        if kind == "FileTransferPart":
+            t = message.transfer_uuid
+            if t in self.refused:
+                return False, None, None
+            entry = self.open.get(t)
+            if entry is None:
+                return False, None, None  # no upload of this page announced it
+            entry[1] += len(message.content)
+            if entry[1] > entry[0]:
+                self._close(t)
+                self.refused.add(t)
+                return False, t, (f"{entry[2]}: the upload sent more than the {entry[0]} bytes it announced, so "
+                                  "it was stopped")
+            if entry[1] == entry[0]:
+                self._close(t)  # complete: viser assembles it now
+            return True, None, None
+        return True, None, None
+
+    def _close(self, t: str) -> None:
+        entry = self.open.pop(t, None)
+        if entry is not None:
+            self.in_flight -= entry[0]
+
+
 async def _guarded_consumer(websocket, handle_message, message_class) -> None:
     """viser's ``_message_consumer`` (receive, deserialize, hand on), but a
     frame that is not one of viser's messages (a text frame, bytes that are
     not msgpack, an unknown type, missing fields) closes that connection
-    with one line in the log instead of a traceback from websockets."""
+    with one line in the log instead of a traceback from websockets; and a
+    connection is read at most ``MAX_MESSAGES_PER_S`` messages a second."""
+    import asyncio
+
+    pace = _Pace(MAX_MESSAGES_PER_S)
+    uploads = _Uploads()
     while True:
+        delay = pace.wait()
+        if delay > 0.0:
+            await asyncio.sleep(delay)
         raw = await websocket.recv()
         try:
             if not isinstance(raw, bytes):
@@ -326,7 +461,13 @@ async def _guarded_consumer(websocket, handle_message, message_class) -> None:
             await websocket.close(1003 if isinstance(raw, str) else 1007, "malformed message")
             await websocket.recv()  # raises ConnectionClosed: viser's handler ends the connection as usual
             return
-        handle_message(message)
+        ok, refused, why = uploads.admit(message)
+        if refused is not None:
+            policy = _policy_of.get(websocket)
+            if policy is not None:  # after viser's tasks for the messages passed on so far (its start)
+                asyncio.get_running_loop().call_soon(policy.upload_refused, websocket, refused, why)
+        if ok:
+            handle_message(message)
 
 
 def _install() -> None:
