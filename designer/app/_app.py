@@ -132,7 +132,8 @@ class DesignerApp:
                                on_module_click=self._module_clicked, on_warning=self.session._warn,
                                defer=self._defer)
         with self.session.lock:
-            self.scene.sync(self.session.design, self.session.poses())
+            with self.server.atomic():  # one wake-up of viser's sender, not one per scene message
+                self.scene.sync(self.session.design, self.session.poses())
             self._unsubscribe = self.session.subscribe(self._on_change)
             self._unwarn = self.session.on_warning(self._on_warning)
         self.events.schedule_once(("physics",), PHYSICS_EVERY_S, self._refresh_physics)  # joint loads in 3-D
