@@ -18,6 +18,12 @@ nodes and poses, the AIM table, the metrics, messages)::
         page.attach("tool", port=1)
         assert page.metrics()["modules"] == 5
 
+``DesignerHarness("design.json", catalog_file="my_set/catalog.json",
+mesh_dirs=["meshes/"], token=True)`` runs your own module set (and requires
+a token, which its pages present); ``DesignerHarness.attach(url)`` drives a
+``designer serve`` that already runs (the address it printed, token and
+all). viser's banner and "(viser) Server stopped" are not printed.
+
 :class:`ViserTestClient` underneath speaks viser's websocket protocol as the
 browser page does, for any viser app::
 
