@@ -31,8 +31,15 @@ and, with ``--wall``, as the command in a fresh process (``aim``'s text
 going to /dev/null): columns load, aim (the text, streamed to a null
 sink), validate (the mesh check and metrics), check (``check_report``).
 
+``--page`` opens each of those designs in the web designer instead
+(``designer.testing.DesignerHarness`` in this process, one page): the
+designer's start, the page's panel until it is acknowledged, and the
+process's resident memory after each (the test client's mirror of the page
+included).
+
 Usage: python bench/bench_load_files.py [--cases tree,chain] [--repeat 3]
        python bench/bench_load_files.py --commands [--wall] [--cases chain1500,isolated4096]
+       python bench/bench_load_files.py --page [--cases chain1500]
 """
 
 from __future__ import annotations
@@ -217,6 +224,29 @@ def commands(cases: list[str], wall: bool) -> None:
         print(row, flush=True)
 
 
+def page_open(cases: list[str]) -> None:
+    from designer.testing import DesignerHarness
+
+    def rss() -> float:
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) / 1024 for line in f if line.startswith("VmRSS:"))
+
+    print("| design | designer start [s] | RSS after [MiB] | page acknowledged [s] | RSS after [MiB] |")
+    print("|---|---:|---:|---:|---:|")
+    for key in cases:
+        name, make = COMMAND_CASES[key]
+        d = load(make(), name)
+        t0 = time.perf_counter()
+        h = DesignerHarness(d, timeout=900)
+        t1, r1 = time.perf_counter(), rss()
+        try:
+            h.page()
+            t2, r2 = time.perf_counter(), rss()
+        finally:
+            h.close()
+        print(f"| {name} | {t1 - t0:.1f} | {r1:.0f} | {t2 - t1:.1f} | {r2:.0f} |", flush=True)
+
+
 def timed(fn):
     t0 = time.perf_counter()
     try:
@@ -232,7 +262,11 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="best of this many runs")
     ap.add_argument("--commands", action="store_true", help="time aim / validate / check on issue 24's designs")
     ap.add_argument("--wall", action="store_true", help="with --commands: also each command in a fresh process")
+    ap.add_argument("--page", action="store_true", help="open issue 24's designs in the web designer (one page)")
     a = ap.parse_args()
+    if a.page:
+        page_open(list(COMMAND_CASES)[:2] if a.cases == ",".join(CASES) else a.cases.split(","))
+        return
     if a.commands:
         keys = list(COMMAND_CASES) if a.cases == ",".join(CASES) else a.cases.split(",")
         commands(keys, a.wall)
