@@ -68,6 +68,12 @@ def test_port_numbers_show_on_the_selected_module_and_labels_do_not_overlap(harn
     assert all(n.rsplit("/", 2)[0] in m3 for n in ports), ports  # the selected module's own
     names = [n for n in _labels(page) if n.endswith("/name")]
     assert any(n.rsplit("/", 1)[0] in m3 for n in names)  # the selected module is named, whatever overlaps
+    # A selected port's own number shows first, whatever else would cover it.
+    page.click_port("m2", 3)
+    m2 = {n for (m, _l), n in page.link_frames().items() if m == "m2"}
+    wait_until(lambda: any(n.endswith("/port3/label") and n.rsplit("/", 3)[0] in m2 for n in _labels(page))
+               and not _overlaps(page, cam), 30, lambda: f"no m2:3 number in {_labels(page)}")
+    page.click_module("m3")
     # Only the selected module named when the page asks so.
     page.client.set_gui_value("Name every module", False)
     wait_until(lambda: [n for n in _labels(page) if n.endswith("/name")] and

@@ -537,12 +537,13 @@ class PageLabels:
 
         panel.client.camera.on_update(moved)
         self.pose_changed = settle
+        panel.on(self.names_cb, panel.relabel, "on_update")
 
     def _settled(self) -> None:
         with self.panel.app.session.lock:
             self.panel.relabel()
 
-    def specs(self, design: Design, modules: list[str]) -> list[LabelSpec]:
+    def specs(self, design: Design, modules: list[str], ports=()) -> list[LabelSpec]:
         """What could be shown, most important first: the selected modules'
         names and port numbers, then the other modules' names."""
         from ._scene import NAME_LABEL_SCALE, PORT_LABEL_SCALE, PORT_RADIUS
@@ -565,21 +566,23 @@ class PageLabels:
             c = np.zeros(3) if box is None else box.mean(axis=0)
             return LabelSpec(f"{frame}/name", m, tuple(c), T[:3, :3] @ c + T[:3, 3], NAME_LABEL_SCALE, False)
 
-        for m in modules:
-            s = name_spec(m)
-            if s is not None:
-                out.append(s)
+        def port_spec(m, p):
             t = design.type_of(m)
-            names = [lk.name for lk in t.links]
-            for p in design.free_ports(m):
-                port = t.port(p)
-                frame, T = frame_of(m, names.index(port.link))
-                if frame is None:
-                    continue
-                P = port.matrix
-                at = P[:3, 3] + P[:3, 2] * PORT_RADIUS * 2.6  # just outside its marker, along the port's axis
-                out.append(LabelSpec(f"{frame}/port{p}/label", str(p), tuple(at - (P[:3, 3] + P[:3, 2] * PORT_RADIUS)),
-                                     T[:3, :3] @ at + T[:3, 3], PORT_LABEL_SCALE, True))
+            port = t.port(p)
+            frame, T = frame_of(m, [lk.name for lk in t.links].index(port.link))
+            if frame is None:
+                return None
+            P = port.matrix
+            at = P[:3, 3] + P[:3, 2] * PORT_RADIUS * 2.6  # just outside its marker, along the port's axis
+            return LabelSpec(f"{frame}/port{p}/label", str(p), tuple(at - (P[:3, 3] + P[:3, 2] * PORT_RADIUS)),
+                             T[:3, :3] @ at + T[:3, 3], PORT_LABEL_SCALE, True)
+
+        # The selected ports' numbers first, then the selected modules' names, then their other ports.
+        first = [port_spec(r.module, r.port) for r in reversed(ports) if r.port in design.free_ports(r.module)]
+        out += first + [name_spec(m) for m in modules]
+        out += [port_spec(m, p) for m in modules for p in design.free_ports(m)
+                if PortRef(m, p) not in ports]
+        out = [x for x in out if x is not None]
         if self.names_cb.value and len(design.modules) <= NAMES_MAX_MODULES:
             for mod in design.modules:
                 if mod.id not in modules:
@@ -588,10 +591,10 @@ class PageLabels:
                         out.append(s)
         return out
 
-    def make(self, design: Design, modules: list[str]) -> list:
+    def make(self, design: Design, modules: list[str], ports=()) -> list:
         """This page's label nodes for ``design`` (after its selection marks were cleared)."""
         cam, w, h = page_camera(self.panel.client)
-        self.shown = declutter(self.specs(design, modules), cam, width=w, height=h)
+        self.shown = declutter(self.specs(design, modules, list(ports)), cam, width=w, height=h)
         cs = self.panel.client.scene
         return [cs.add_label(s.name, s.text, position=s.local, font_screen_scale=s.scale, depth_test=s.depth_test,
                              anchor="center-center") for s in self.shown]

@@ -579,7 +579,7 @@ class ClientPanel:
                                                               color=SELECTED_COLOR, opacity=0.45,
                                                               cast_shadow=False, receive_shadow=False))
         named = list(dict.fromkeys(([self.sel.module] if self.sel.module else []) + [p.module for p in self.sel.ports]))
-        self._sel_nodes += self.labels.make(d, named)  # names and port numbers, none over another
+        self._sel_nodes += self.labels.make(d, named, self.sel.ports)  # names and port numbers, none over another
         self.ghost.update()
 
     # ------------------------------------------------------------ refresh
