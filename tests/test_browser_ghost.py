@@ -43,6 +43,26 @@ JS_NODES = """([prefix, pattern]) => {
     return out;
 }"""
 LABELS = r"(/name|/port\d+/label)$"
+JS_NAMES = """(pattern) => {
+    const re = new RegExp(pattern);
+    return Object.keys(window.__viserMutable.nodeRefFromName).filter((n) => n.startsWith("/design/") && re.test(n));
+}"""
+JS_PLACE = """(items) => {
+    const m = window.__viserMutable, cam = m.camera;
+    if (!cam || !m.canvas) return null;
+    m.requestRender();
+    const r = m.canvas.getBoundingClientRect();
+    cam.updateMatrixWorld();
+    return items.map(([name, parent, local]) => {
+        const obj = m.nodeRefFromName[parent];
+        if (!obj) return [0, 0, -1];
+        obj.updateWorldMatrix(true, false);
+        const w = new obj.position.constructor(...local).applyMatrix4(obj.matrixWorld);
+        const depth = -w.clone().applyMatrix4(cam.matrixWorldInverse).z;
+        const v = w.project(cam);
+        return [r.left + (v.x + 1) / 2 * r.width, r.top + (1 - v.y) / 2 * r.height, depth];
+    });
+}"""
 
 
 def _nodes(page, prefix, pattern=".*"):
@@ -86,21 +106,22 @@ def test_the_ghost_shows_at_the_port_and_labels_do_not_overlap(harness, browser,
         r, gr, b = g["color"]
         assert gr > r and gr > b, g  # green: it fits
         assert 0 <= g["x"] <= right and 0 <= g["y"] <= height and g["depth"] > 0, (g, right)
-    # Labels: port numbers on m2 (the selected port's module) only; none over another on this canvas.
-    texts = {}
-    for n in harness.app.scene._links.values():
-        texts[f"{n.name}/name"] = n.name.rsplit("/", 1)[-1].split(":")[0]
-    for m in harness.session.design.modules:
-        for p in harness.session.design.free_ports(m.id):
-            marker = ref.port_marker(m.id, p)
-            if marker:
-                texts[f"{marker}/label"] = str(p)
+    # Labels: the ones the browser holds, placed by their parent node in the browser (a label has no
+    # node of its own there) and projected by the browser's own camera; port numbers on m2 only.
 
     def settled():
-        labels = [lb for lb in _nodes(page, "/design", LABELS) if lb["shown"] and lb["depth"] > 0]
-        return labels if labels and not _overlapping(labels, texts) else None
+        names = page.evaluate(JS_NAMES, LABELS) or []
+        specs = {sp.name: sp for sp in panel.labels.shown}
+        items = [[n, n.rsplit("/", 1)[0], [float(v) for v in specs[n].local]] for n in names if n in specs]
+        px = page.evaluate(JS_PLACE, items) or [] if items else []
+        labels = [{"name": n, "x": x, "y": y} for (n, _p, _l), (x, y, depth) in zip(items, px) if depth > 0]
+        texts.update({n: specs[n].text for n, _p, _l in items})
+        last[:] = [len(names), len(specs), len(items), _overlapping(labels, texts)]
+        return labels if labels and not last[3] else None
 
-    labels = wait_until(settled, 60, lambda: f"overlapping labels: {_overlapping(_nodes(page, '/design', LABELS), texts)}")
+    texts: dict = {}
+    last: list = []
+    labels = wait_until(settled, 60, lambda: f"labels in the browser (held, sent, both, overlapping): {last}")
     ports = [lb["name"] for lb in labels if re.search(r"/port\d+/label$", lb["name"])]
     assert ports and all(re.search(r"/m2:[^/]+/port\d+/label$", n) for n in ports), ports
     # Attach in the browser: the ghost goes.
