@@ -201,12 +201,15 @@ def test_the_local_cluster_admits_only_this_process():
                         raise ConnectionError("closed")
         with pytest.raises(OSError):
             Client(address, timeout="3s", security=Security.temporary())  # a certificate of its own making
+        # The HTTP servers (plain HTTP, no authentication) are closed once the cluster is up (issue 24).
         dash = cluster.cluster.dashboard_link
         assert dash.startswith("http://127.0.0.1:") and ":8787/" not in dash
-        base = dash.rsplit("/", 1)[0]
-        for path in ("/json/identity.json", "/info/main/workers.html", "/status"):
-            with pytest.raises(urllib.error.HTTPError) as e:
-                urllib.request.urlopen(base + path, timeout=5)
-            assert e.value.code == 404, path
+        bases = [dash.rsplit("/", 1)[0]] + [f"http://127.0.0.1:{w['services']['dashboard']}"
+                                            for w in info["workers"].values()]
+        for base in bases:
+            for path in ("/sitemap.json", "/json/identity.json", "/status"):
+                with pytest.raises(urllib.error.URLError) as e:
+                    urllib.request.urlopen(base + path, timeout=5)
+                assert isinstance(e.value.reason, ConnectionRefusedError), (base, path, e.value)
     finally:
         cluster.close()

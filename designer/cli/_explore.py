@@ -109,7 +109,24 @@ def cmd_enumerate(a) -> int:
 
 
 def cmd_search(a) -> int:
-    """``designer search``: the command around ``designer.explore.search``."""
+    """``designer search``: the command around ``designer.explore.search``.
+
+    Ctrl-C stops it whatever SIGINT handling it inherited (a shell's background job starts it with SIGINT
+    ignored, and Python keeps that): the search installs Python's own handler, so one Ctrl-C stops it, the
+    records found are kept and one line says so."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return _search_command(a)
+    except KeyboardInterrupt:
+        print(f"interrupted: what was evaluated is in {a.output}; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+def _search_command(a) -> int:
     from ..explore import load_task, search
 
     task, source = load_task(a.task)
@@ -125,6 +142,7 @@ def cmd_search(a) -> int:
         "reach_every_target": feasible,
         "seconds": round(res.seconds, 2),
         "candidates_per_s": round(res.rate, 2),
+        "workers": res.workers_used or "none: evaluated in this process",
         "output": a.output,
         "top": res.top_files,
     }
@@ -135,6 +153,12 @@ def cmd_search(a) -> int:
         summary["interrupted"] = "stopped by Ctrl-C; everything evaluated is in the output: rerun to resume"
     print(json.dumps(summary, indent=2))
     if res.interrupted:
+        if not res.candidates:
+            print("interrupted while listing the candidates: nothing was evaluated", file=sys.stderr)
+        else:
+            print(f"interrupted: {res.evaluated} candidates evaluated by this run are in {a.output} "
+                  f"({res.evaluated + res.resumed} of {res.candidates} in all); rerun the same command to resume",
+                  file=sys.stderr)
         return 130
     if not feasible:
         print("no candidate reaches every target", file=sys.stderr)
@@ -168,7 +192,9 @@ def register(sub, add) -> None:
     sp.add_argument("--top", type=_count, default=3, metavar="K", help="write the best K as design files (default 3)")
     sp.add_argument("--top-dir", metavar="DIR", help="folder for the top designs (default: OUTPUT's name + '_top')")
     g = sp.add_mutually_exclusive_group()
-    g.add_argument("--workers", type=_count, metavar="N", help="local Dask worker processes (default: one per core)")
+    g.add_argument("--workers", type=_count, metavar="N",
+                   help="evaluate on a local Dask cluster of N worker processes (default: in this process, and on "
+                        "one worker per core too when the task would take more than a few seconds)")
     g.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask cluster (tcp://host:8786)")
     sp.add_argument("--progress", action="store_true", help="always show the progress bar")
     sp.add_argument("--no-progress", action="store_true", help="never show the progress bar")

@@ -32,7 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -41,55 +41,69 @@ from ..geometry import _se3
 _TASKS: dict[str, Any] = {}
 
 
+# The task's fields that decide a candidate's record. The others decide which candidates there are (modules,
+# max_modules, root_types, twists), how they rank (objective) or how many are evaluated (exhaustive), or
+# nothing (title, notes): records stay valid when they change, and a rerun resumes (and re-ranks) them.
+RECORD_FIELDS = ("format", "version", "base", "targets", "obstacles", "floor", "ik", "collision_free", "catalog")
+
+
 def task_key(task_data: dict) -> str:
-    return hashlib.sha256(json.dumps(task_data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
+    """The identity of a task's records: a hash of its RECORD_FIELDS."""
+    keyed = {k: task_data[k] for k in RECORD_FIELDS if k in task_data}
+    return hashlib.sha256(json.dumps(keyed, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
 
 
-def _task(task_data: dict):
-    from ._task import TaskDocument
-
-    key = task_key(task_data)
-    t = _TASKS.get(key)
-    if t is None:
-        t = _TASKS[key] = TaskDocument.model_validate(task_data)
-    return t
+def _to_frame(T, p):
+    """inv(T) @ (p, 1), for T a rigid transform as nested lists: R^T (p - t)."""
+    d0, d1, d2 = p[0] - T[0][3], p[1] - T[1][3], p[2] - T[2][3]
+    return (T[0][0] * d0 + T[1][0] * d1 + T[2][0] * d2, T[0][1] * d0 + T[1][1] * d1 + T[2][1] * d2,
+            T[0][2] * d0 + T[1][2] * d1 + T[2][2] * d2)
 
 
 def reach_bound(model, link: int) -> tuple[np.ndarray, float]:
     """(anchor, B): the world point the bound is about (the root link's origin)
-    and the largest distance link ``link``'s origin can be from it."""
+    and the largest distance link ``link``'s origin can be from it. Kept on the model (it is immutable)."""
+    cache = model.__dict__.setdefault("_reach_bounds", {})
+    got = cache.get(link)
+    if got is None:
+        got = cache[link] = _reach_bound(model, link)
+    return got
+
+
+def _reach_bound(model, link: int) -> tuple[np.ndarray, float]:
     from ..kinematics import tree_path
 
     path = tree_path(model, link)
     root = path[0]
     anchor = (model.pre[root] @ model.post[root])[:3, 3]
-    pivot = np.zeros(3)  # in the current link's frame
+    pivot = (0.0, 0.0, 0.0)  # in the current link's frame
     total = 0.0
+    qidx = model.qidx.tolist()
     for j in path[1:]:
-        pre, post = model.pre[j], model.post[j]
-        r = (_se3.inv(pre) @ np.append(pivot, 1.0))[:3]  # the pivot in the frame the screws are given in
+        pre, post = model.pre[j].tolist(), model.post[j].tolist()
+        r = _to_frame(pre, pivot)  # the pivot in the frame the screws are given in
         B = 0.0
         moved = False
-        for k, a in enumerate(model.qidx[j]):
+        for k, a in enumerate(qidx[j]):
             if a < 0:
                 continue
             moved = True
-            S = model.screws[j, k]
-            w, v = S[:3], S[3:]
-            if np.linalg.norm(w) > 1e-12:
-                c = np.cross(w, v) / float(w @ w)  # the point of the axis nearest the origin
-                B += float(np.linalg.norm(c - r))
+            w0, w1, w2, v0, v1, v2 = model.screws[j, k].tolist()
+            if math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) > 1e-12:
+                ww = w0 * w0 + w1 * w1 + w2 * w2
+                c = ((w1 * v2 - w2 * v1) / ww, (w2 * v0 - w0 * v2) / ww, (w0 * v1 - w1 * v0) / ww)  # nearest the origin
+                B += math.dist(c, r)
                 r = c
             else:
-                lo, hi = model.limits[a]
-                B += float(max(abs(lo), abs(hi)) * np.linalg.norm(v))
-        z = post[:3, 3]
+                lo, hi = model.limits[a].tolist()
+                B += max(abs(lo), abs(hi)) * math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        z = (post[0][3], post[1][3], post[2][3])
         if moved:
-            total += B + float(np.linalg.norm(z - r))
-            pivot = np.zeros(3)
+            total += B + math.dist(z, r)
+            pivot = (0.0, 0.0, 0.0)
         else:
-            pivot = (_se3.inv(pre @ post) @ np.append(pivot, 1.0))[:3]
-    total += float(np.linalg.norm(pivot))
+            pivot = _to_frame((model.pre[j] @ model.post[j]).tolist(), pivot)
+    total += math.hypot(*pivot)
     return anchor, total
 
 
@@ -120,59 +134,152 @@ def _torque_margin(design, q) -> float | None:
     return float(1.0 - np.nanmax(r))
 
 
-def evaluate(candidate: dict, task_data: dict) -> dict:
+class _Context:
+    """What every candidate of one task shares (built once per task and process)."""
+
+    def __init__(self, task_data: dict, catalog=None):
+        from ._task import TaskDocument, task_catalog
+
+        self.task = TaskDocument.model_validate(task_data)
+        self.key = task_key(task_data)
+        self.catalog = catalog if catalog is not None else task_catalog(self.task, "task")
+        self.environment = self.task.environment()
+        self.names = self.task.target_names()
+        self.targets = []
+        for t in self.task.targets:
+            pose = t.pose is not None
+            self.targets.append((pose, np.asarray(t.pose, dtype=float) if pose else None, t.point, t.tolerance,
+                                 t.angle_tolerance))
+
+
+_CONTEXTS: dict[int, tuple[dict, _Context]] = {}
+
+
+def _context(task_data: dict, catalog=None) -> _Context:
+    got = _CONTEXTS.get(id(task_data))
+    if got is not None and got[0] is task_data and (catalog is None or got[1].catalog is catalog):
+        return got[1]
+    key = (task_key(task_data), id(catalog))
+    ctx = _TASKS.get(key)
+    if ctx is None or (catalog is not None and ctx.catalog is not catalog):
+        if len(_TASKS) > 16:
+            _TASKS.clear()
+        ctx = _TASKS[key] = _Context(task_data, catalog)
+    if len(_CONTEXTS) > 64:
+        _CONTEXTS.clear()
+    _CONTEXTS[id(task_data)] = (task_data, ctx)  # the dict is kept, so its id is not reused meanwhile
+    return ctx
+
+
+def end_effector_links(design) -> list[str]:
+    """``metrics(design)["end_effectors"]`` without building the graph: leaf links other than a root link
+    (a link with at most one joint, a self-connection counting twice), plus tool links; by label number."""
+    from ..model._parts import LinkRef
+
+    lay = design.layout
+    degree: dict[LinkRef, int] = {}
+    for jr in lay.joints:
+        if jr.kind == "internal":
+            t = design.type_of(jr.module)
+            js = t.joints[jr.index]
+            ends = (LinkRef(jr.module, t.link_index(js.parent)), LinkRef(jr.module, t.link_index(js.child)))
+        else:
+            c = design.connections[jr.index]
+            ends = tuple(LinkRef(e.module, design.type_of(e.module).link_index(design.type_of(e.module).port(e.port).link))
+                         for e in (c.a, c.b))
+        for e in ends:
+            degree[e] = degree.get(e, 0) + 1
+    roots = {LinkRef(r, 0) for r, _ in design.roots}
+    out = []
+    for link in lay.links:
+        leaf = degree.get(link, 0) <= 1 and link not in roots
+        if leaf or design.type_of(link.module).links[link.index].end_effector:
+            out.append(lay.link_labels[link])
+    return sorted(out, key=lambda x: int(x[1:]))
+
+
+def evaluate(candidate: dict, task_data: dict, *, should_stop: Callable[[], bool] | None = None,
+             catalog=None) -> dict:
     """The record of one candidate: ``{"hash", "modules", "types", "task", "design",
-    "targets": [...], "score": {...}}`` (JSON-ready)."""
+    "targets": [...], "score": {...}}`` (JSON-ready). The candidate's design is, by preference, the
+    ``Design`` under ``candidate["_design"]``, else built from the enumeration's labelled tree (``types``,
+    ``conns``) with ``catalog`` (default: the built-in one with the task's own types), at the task's base
+    and in its environment, else read from its document ``candidate["design"]``; all three are the same
+    design. ``should_stop()`` is asked between IK starts: true raises ``Stopped`` (no record)."""
     from ..formats import parse_design_document
-    from ..graph import metrics
     from ..model import model_of
     from ..motion import solve_ik
+    from ..motion._ik import TreeSolver
     from ..physics import collision_model_of
-    from ._task import task_catalog
 
-    task = _task(task_data)
-    cat = task_catalog(task, "task")
-    design = parse_design_document(candidate["design"], f"candidate {candidate['hash']}", cat)
+    ctx = _context(task_data, catalog)
+    task = ctx.task
+    design = candidate.get("_design")
+    if design is None and "conns" in candidate:  # the enumeration's labelled tree (what workers get)
+        from ._enumerate import assembly_design
+
+        design = assembly_design(candidate["types"], candidate["conns"], ctx.catalog, task.base)
+        if ctx.environment is not None:
+            design = design.with_environment(ctx.environment)
+    if design is None:
+        design = parse_design_document(candidate["design"], f"candidate {candidate['hash']}", ctx.catalog)
     model = model_of(design)
     labels = list(model.labels)
-    ee = [labels.index(x) for x in metrics(design, pattern_budget=0)["end_effectors"]]
-    cm = collision_model_of(design) if task.collision_free else None
+    ee = [labels.index(x) for x in end_effector_links(design)]
+    bounds = {link: reach_bound(model, link) for link in ee}
+    solvers: dict = {}
+    home = np.zeros(model.n_axes)
+    cm = None
     lo, hi = model.limits[:, 0], model.limits[:, 1]
-    names = task.target_names()
+    names = ctx.names
     seed_base = int(candidate["hash"], 16) % (2**63)
     records = []
     qs = []
-    for ti, target in enumerate(task.targets):
-        pose = target.pose is not None
-        T = np.asarray(target.pose, dtype=float) if pose else None
-        p = target.point
+    for ti, (pose, T, p, tolerance, angle_tolerance) in enumerate(ctx.targets):
         rec = {"target": names[ti], "reached": False, "link": None, "q": None, "position_error_m": None,
                "rotation_error_rad": None, "manipulability": None, "attempts": 0, "why": ""}
         best_err = math.inf
-        rng = np.random.default_rng([seed_base, ti, task.ik.seed])
-        starts = [np.zeros(model.n_axes)] + [rng.uniform(lo, hi) for _ in range(task.ik.seeds - 1)]
+        starts = None
+        R_t = np.ascontiguousarray(T[:3, :3]) if pose else None
         reasons = []
         for link in ee:
-            anchor, bound = reach_bound(model, link)
+            anchor, bound = bounds[link]
             far = float(np.linalg.norm(p - anchor))
-            if far > bound + target.tolerance:
+            if far > bound + tolerance:
                 reasons.append(f"{labels[link]} reaches at most {bound:.4f} m from the base, the target is {far:.4f} m")
                 continue
-            for q0 in starts:
+            solver = solvers.get(link)
+            if solver is None:
+                solver = solvers[link] = TreeSolver(model, link)
+            for k in range(task.ik.seeds):
+                if should_stop is not None and should_stop():
+                    raise Stopped
+                if k == 0:
+                    q0 = home
+                else:
+                    if starts is None:  # drawn when first needed: the home pose reaches most targets it can
+                        starts = random_starts(seed_base, ti, task.ik.seed, lo, hi, task.ik.seeds - 1)
+                    q0 = starts[k - 1]
                 rec["attempts"] += 1
-                res = solve_ik(model, q0, link, T if pose else p, position_only=not pose,
-                               tol_pos=0.1 * target.tolerance, tol_rot=0.1 * target.angle_tolerance,
-                               max_iter=task.ik.max_iter)
-                q = res.q
+                if solver.usable:
+                    q = solver.solve(q0, R_t, p, position_only=not pose, tol_pos=0.1 * tolerance,
+                                     tol_rot=0.1 * angle_tolerance, max_iter=task.ik.max_iter)
+                else:
+                    q = solve_ik(model, q0, link, T if pose else p, position_only=not pose,
+                                 tol_pos=0.1 * tolerance, tol_rot=0.1 * angle_tolerance,
+                                 max_iter=task.ik.max_iter).q
                 inside = bool(np.all(q >= lo - 1e-9) and np.all(q <= hi + 1e-9))
                 poses = model.fk(q)  # the candidate's own FK decides, not the solver's flag
                 e_p = float(np.linalg.norm(poses[link][:3, 3] - p))
                 e_r = float(np.linalg.norm(_se3.log_rotation(T[:3, :3] @ poses[link][:3, :3].T))) if pose else None
-                ok = inside and e_p <= target.tolerance and (not pose or e_r <= target.angle_tolerance)
+                ok = inside and e_p <= tolerance and (not pose or e_r <= angle_tolerance)
                 err = e_p + (e_r or 0.0) * 0.1
-                if ok and cm is not None and cm.any_contact(poses):
-                    ok = False
-                    reasons.append(f"{labels[link]}: a pose that reaches it collides")
+                if ok and task.collision_free:
+                    if cm is None:
+                        cm = collision_model_of(design)
+                    if cm.any_contact(poses):
+                        ok = False
+                        reasons.append(f"{labels[link]}: a pose that reaches it collides")
                 if ok or err < best_err:
                     best_err = err
                     rec.update(link=labels[link], q=dict(zip(model.axis_names, map(float, q))), position_error_m=e_p,
@@ -185,7 +292,7 @@ def evaluate(candidate: dict, task_data: dict) -> dict:
             if rec["reached"]:
                 break
         if not rec["reached"]:
-            rec["why"] = "; ".join(dict.fromkeys(reasons)) or f"no IK start reached it within {target.tolerance} m"
+            rec["why"] = "; ".join(dict.fromkeys(reasons)) or f"no IK start reached it within {tolerance} m"
         records.append(rec)
     reached = [r for r in records if r["reached"]]
     margins = [m for m in (_torque_margin(design, q) for q in qs) if m is not None] if qs else []
@@ -202,12 +309,42 @@ def evaluate(candidate: dict, task_data: dict) -> dict:
     for m in design.modules:
         counts[m.type] = counts.get(m.type, 0) + 1
     return {"hash": candidate["hash"], "modules": len(design.modules), "types": dict(sorted(counts.items())),
-            "task": task_key(task_data), "design": candidate["design"], "targets": records, "score": score}
+            "task": ctx.key, "design": candidate.get("design"), "targets": records, "score": score}
 
 
-def evaluate_batch(candidates: list[dict], task_data: dict) -> list[dict]:
-    """What a Dask task runs: a few candidates, one record each."""
-    return [evaluate(c, task_data) for c in candidates]
+def random_starts(seed_base: int, target: int, seed: int, lo: np.ndarray, hi: np.ndarray, n: int) -> np.ndarray:
+    """The IK's random starts for one target: ``n`` rows uniform within the limits, from the generator
+    seeded by (candidate hash, target index, task seed). The same numbers as ``n`` calls of
+    ``default_rng([...]).uniform(lo, hi)`` (numpy draws low + (high - low) * next_double, row after row),
+    without their per-call broadcasting cost."""
+    u = np.random.default_rng([seed_base, target, seed]).random((n, lo.shape[0]))
+    return lo + (hi - lo) * u
+
+
+class Stopped(Exception):
+    """Raised by ``evaluate`` when its ``should_stop()`` says so."""
+
+
+def evaluate_batch(candidates: list[dict], data: dict) -> list[dict]:
+    """What a Dask task runs: candidates (hash, modules, types, conns: no design document either way),
+    one record each, without the design document (the driver has it: ``with_design`` puts it back).
+    ``data`` is ``{"task": task_data, "catalog": Catalog}``, sent to each worker once."""
+    out = []
+    for c in candidates:
+        rec = evaluate(c, data["task"], catalog=data["catalog"])
+        del rec["design"]
+        out.append(rec)
+    return out
+
+
+def with_design(record: dict, candidate: dict) -> dict:
+    """A record from ``evaluate_batch`` with its design document, in ``evaluate``'s key order."""
+    out = {}
+    for k, v in record.items():
+        out[k] = v
+        if k == "task":
+            out["design"] = candidate["design"]
+    return out
 
 
 def rank_key(record: dict, objective) -> tuple:

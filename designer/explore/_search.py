@@ -23,7 +23,9 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import signal
+import stat
 import sys
 import threading
 import time
@@ -52,6 +54,7 @@ class SearchResult:
     rate: float = 0.0  # candidates evaluated per second of evaluation (cluster start-up and enumeration excluded)
     eval_seconds: float = 0.0
     top_files: list[dict] = field(default_factory=list)
+    workers_used: int = 0  # Dask worker processes that evaluated candidates (0: all in this process)
 
 
 @dataclass(frozen=True)
@@ -74,8 +77,9 @@ class SearchStopped(Exception):
 
 def candidates(task: TaskDocument, catalog, *, max_candidates: int | None = None,
                should_stop: Callable[[], bool] | None = None) -> list[dict]:
-    """The task's candidates, fewest modules first, then by hash. More than
-    ``max_candidates`` is refused (DesignerError) before they are all listed."""
+    """The task's candidates, fewest modules first, then by hash: ``{"hash", "modules", "design"}`` (the
+    design document), ``"_design"``, the same design as a ``Design``, and ``"types"``, ``"conns"``, the
+    enumeration's labelled tree it is built from (what workers get). More than ``max_candidates`` is refused (DesignerError) before they are all listed."""
     limits = task.limits
     env = task.environment()
     out = []
@@ -90,7 +94,8 @@ def candidates(task: TaskDocument, catalog, *, max_candidates: int | None = None
         d = r.design(catalog, task.base)
         if env is not None:
             d = d.with_environment(env)
-        out.append({"hash": r.hash, "modules": r.n_modules, "design": design_document(d)})
+        out.append({"hash": r.hash, "modules": r.n_modules, "design": design_document(d), "_design": d,
+                    "types": r.types, "conns": r.conns})
         if max_candidates is not None and len(out) > max_candidates:
             raise DesignerError(f"the task has more than {max_candidates} candidates; narrow it (fewer modules, "
                                 "twists 0, fewer types) or run it with designer search")
@@ -133,44 +138,79 @@ def read_results(path: Path, key: str) -> dict[str, dict]:
     return done
 
 
+def cpu_count() -> int:
+    """Cores this process may run on (its affinity, else os.cpu_count())."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 class _Cluster:
-    """A Dask client on a local cluster (started and stopped here) or a running scheduler."""
+    """A Dask client on a local cluster (started and stopped here) or a running scheduler.
+
+    The local cluster is started with SIGINT blocked in the starting thread: the cluster's event-loop thread
+    and, through it, every worker process inherit that mask (a blocked signal stays blocked across fork and
+    exec), so a Ctrl-C at the terminal, which reaches the whole process group, reaches only this process;
+    the thread that waits for the start is never blocked, so a Ctrl-C during the start is not lost."""
 
     def __init__(self, workers: int | None, scheduler: str | None):
-        from dask.distributed import Client, LocalCluster
-        from distributed.security import Security
-
         self.cluster = None
+        self.client = None
         if scheduler:
+            from dask.distributed import Client
+
             try:
                 self.client = Client(scheduler, timeout="5s")
             except (OSError, TimeoutError) as e:
                 raise DesignerError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({e})") from None
         else:
-            n = workers or os.cpu_count() or 1
-            env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
-            main = threading.current_thread() is threading.main_thread()
-            old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None  # workers leave Ctrl-C to us
-            try:
-                # Loopback only, and mutual TLS with a certificate made for this cluster: a Dask
-                # scheduler runs whatever a client sends it, so no other local user may connect.
-                # The HTTP servers (dashboard, worker pages: plain HTTP, no authentication) serve
-                # nothing; dashboard_address=None alone does not turn them off (dask/distributed#8136),
-                # so they also get a random loopback port instead of 8787.
-                import dask
-
-                security = Security.temporary()
-                with dask.config.set({"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}):
-                    self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                                protocol="tls://", security=security, dashboard_address="127.0.0.1:0",
-                                                scheduler_kwargs={"dashboard": False}, silence_logs=logging.ERROR,
-                                                env=env)
-                self.client = Client(self.cluster, security=security)
-            finally:
-                if main:
-                    signal.signal(signal.SIGINT, old)
+            self._start_local(workers or cpu_count())
         self.n_workers = max(1, len(self.client.scheduler_info().get("workers", {})))
         self._data = None
+
+    def _start_local(self, n: int) -> None:
+        from dask.distributed import Client, LocalCluster
+        from distributed.security import Security
+
+        env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
+        blocked = hasattr(signal, "pthread_sigmask")
+        if blocked:
+            old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            # Loopback only, and mutual TLS with a certificate made for this cluster: a Dask
+            # scheduler runs whatever a client sends it, so no other local user may connect.
+            # The HTTP servers (dashboard, worker pages: plain HTTP, no authentication) cannot be
+            # left out (dask/distributed#8136): they start with no routes on a random loopback
+            # port and are closed as soon as the cluster is up (_close_http).
+            import dask
+
+            security = Security.temporary()
+            with dask.config.set({"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": [],
+                                  "distributed.admin.system-monitor.gil.enabled": False}):
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                            protocol="tls://", security=security, dashboard_address="127.0.0.1:0",
+                                            scheduler_kwargs={"dashboard": False}, silence_logs=logging.CRITICAL,
+                                            env=env)
+            self.client = Client(self.cluster, security=security)
+            self._close_http()
+        except BaseException:
+            self.close(fast=True)
+            raise
+        finally:
+            if blocked:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+    def _close_http(self) -> None:
+        """Stop the plain-HTTP servers of the scheduler and the workers (they listen even with no routes)."""
+        def stop(dask_worker=None, dask_scheduler=None):
+            server = getattr(dask_worker or dask_scheduler, "http_server", None)
+            if server is not None:
+                server.stop()
+            return True
+
+        self.client.run(stop)
+        self.client.run_on_scheduler(stop)
 
     def scattered(self, data):
         """``data`` on every worker, once per search (its future is kept here: scattering the same value
@@ -179,56 +219,295 @@ class _Cluster:
             [self._data] = self.client.scatter([data], broadcast=True, hash=False)
         return self._data
 
-    def close(self):
-        try:
-            self.client.close(timeout=10)
-        except Exception:
-            pass
-        if self.cluster is not None:
+    def close(self, fast: bool = False):
+        """Stop the client and the local cluster. ``fast`` (after Ctrl-C or Stop): do not wait for the
+        workers to finish what they run; they are stopped in the background (a worker process also ends
+        when this process does)."""
+        def shut():
+            for obj in (self.client, self.cluster):
+                if obj is None:
+                    continue
+                try:
+                    obj.close(timeout=10)
+                except BaseException:  # noqa: BLE001 - closing must not raise over what stopped us
+                    pass
+
+        if not fast:
+            shut()
+            return
+        pids = self._worker_pids()
+        t = threading.Thread(target=shut, name="designer-search-cluster-close", daemon=True)
+        t.start()
+        t.join(0.3)
+        if t.is_alive():  # the workers are busy: the cluster is closing (no restart), so end them now
+            for pid in pids:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except OSError:
+                    pass
+            t.join(5)
+
+    def _worker_pids(self) -> list[int]:
+        """Process ids of the local cluster's live workers (our children)."""
+        out = []
+        for nanny in list(getattr(self.cluster, "workers", {}).values()) if self.cluster is not None else []:
             try:
-                self.cluster.close(timeout=10)
-            except Exception:
-                pass
+                pid = nanny.pid
+            except Exception:  # noqa: BLE001 - a worker already gone
+                pid = None
+            if pid:
+                out.append(int(pid))
+        return out
 
 
-def _evaluate_all(cluster: _Cluster, pending: list[dict], task_data: dict, write, bar,
-                  should_stop: Callable[[], bool] | None = None) -> None:
-    from dask.distributed import as_completed
+class _ClusterStarter:
+    """A local cluster started in a background thread (SIGINT blocked there: see _Cluster) and warmed up:
+    each worker evaluates one candidate (imports, compiled kernels), so it is ready when ``ready()``."""
 
-    client = cluster.client
-    task_future = cluster.scattered(task_data)
-    per = max(1, min(8, len(pending) // (cluster.n_workers * 8) or 1))
-    batches = [pending[i:i + per] for i in range(0, len(pending), per)]
-    in_flight = cluster.n_workers * 3
-    it = iter(batches)
-    futures = [client.submit(evaluate_batch, b, task_future, pure=False) for b in _take(it, in_flight)]
-    queue = as_completed(futures)
-    try:
-        for fut in queue:
-            for rec in fut.result():
-                write(rec)
-                if bar is not None:
-                    bar.update(1)
+    def __init__(self, workers: int | None, scheduler: str | None, payload: dict, warm: dict | None):
+        self.cluster: _Cluster | None = None
+        self.error: BaseException | None = None
+        self._done = threading.Event()
+        self._abandon = threading.Event()
+        self._thread = threading.Thread(target=self._start, args=(workers, scheduler, payload, warm),
+                                        name="designer-search-cluster", daemon=True)
+        self._thread.start()
+
+    def _start(self, workers, scheduler, payload, warm):
+        if hasattr(signal, "pthread_sigmask"):
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        cluster = None
+        try:
+            cluster = _Cluster(workers, scheduler)
+            if warm is not None and not self._abandon.is_set():
+                from ._evaluate import evaluate_batch
+
+                data = cluster.scattered(payload)
+                futs = [cluster.client.submit(evaluate_batch, [_wire(warm)], data, pure=False, workers=[w],
+                                              allow_other_workers=False)
+                        for w in cluster.client.scheduler_info()["workers"]]
+                for f in futs:
+                    f.result()
+        except BaseException as e:  # noqa: BLE001 - handed to the search thread
+            self.error = e
+        finally:
+            if self._abandon.is_set() and cluster is not None:
+                cluster.close(fast=True)
+                cluster = None
+            self.cluster = cluster
+            self._done.set()
+
+    def ready(self) -> bool:
+        return self._done.is_set()
+
+    def wait(self, should_stop: Callable[[], bool] | None) -> _Cluster:
+        """The started cluster; waits in short steps (Ctrl-C and ``should_stop`` are seen at once)."""
+        while not self._done.wait(0.1):
             if should_stop is not None and should_stop():
                 raise SearchStopped
-            nxt = next(it, None)
-            if nxt is not None:
-                futures.append(client.submit(evaluate_batch, nxt, task_future, pure=False))
-                queue.add(futures[-1])
-    except BaseException:
-        for f in futures:
-            f.cancel()
-        raise
+        if self.error is not None:
+            raise self.error
+        return self.cluster
+
+    def abandon(self) -> None:
+        """The search ends: a cluster still starting is closed when it is up."""
+        self._abandon.set()
+        if self._done.is_set() and self.cluster is not None:
+            self.cluster.close(fast=True)
+            self.cluster = None
 
 
-def _take(it, n):
-    out = []
-    for _ in range(n):
-        x = next(it, None)
-        if x is None:
-            break
-        out.append(x)
-    return out
+def _wire(candidate: dict) -> dict:
+    """What a worker gets of a candidate: the labelled tree it builds the design from (see evaluate)."""
+    return {k: candidate[k] for k in ("hash", "modules", "types", "conns")}
+
+
+# A task whose candidates would take longer than this in this process gets a local cluster too (started in
+# the background while this process evaluates; the workers take over once they are up). Below it, starting
+# worker processes (about 2 s of two cores) costs more than it saves.
+LOCAL_LIMIT_S = 6.0
+BATCH_S = 0.25  # aim of one batch's evaluation time on a worker
+PILOT = 4  # candidates evaluated here before the cost per candidate is trusted
+
+
+class _Evaluator:
+    """Evaluates candidates here, on a local cluster, or both (see ``search``'s doc), measuring the cost
+    per candidate as it goes; sizes the batches sent to workers from it."""
+
+    def __init__(self, payload: dict, workers: int | None, scheduler: str | None, todo: int,
+                 should_stop: Callable[[], bool] | None, on_phase: Callable[[str], None]):
+        self.payload = payload  # {"task": task_data, "catalog": the search's catalog}: what workers get once
+        self.workers, self.scheduler = workers, scheduler
+        self.dask_only = bool(workers or scheduler)
+        self.left = todo  # candidates not evaluated yet, all sizes
+        self.should_stop = should_stop
+        self.on_phase = on_phase
+        self.starter: _ClusterStarter | None = None
+        self.cluster: _Cluster | None = None
+        self.cost = 0.0  # seconds per candidate (here, then on the workers)
+        self.local_only = False  # the background start failed
+        self.cluster_workers = 0  # worker processes that evaluated (0: none, all here)
+        self._n = 0
+        self._t = 0.0
+
+    def _measure(self, n: int, seconds: float) -> None:
+        self._n += n
+        self._t += seconds
+        self.cost = self._t / self._n
+
+    def _start(self, warm: dict | None) -> None:
+        if self.starter is None:
+            self.on_phase("starting workers")
+            self.starter = _ClusterStarter(self.workers, self.scheduler, self.payload, warm)
+
+    def run(self, pending: list[dict], write) -> None:
+        from ._evaluate import Stopped, evaluate
+
+        i = 0
+        if self.dask_only and self.cluster is None:
+            self._start(None)
+            self.cluster = self.starter.wait(self.should_stop)
+        if self.cluster is not None:
+            self.cluster_workers = self.cluster.n_workers
+        while i < len(pending) and self.cluster is None:
+            if self.starter is not None and not self.local_only and self.starter.ready():
+                try:
+                    self.cluster = self.starter.wait(self.should_stop)
+                except Exception as e:  # noqa: BLE001 - the workers were a speed-up: go on here
+                    logging.getLogger(__name__).warning("the local workers did not start (%s); the search goes "
+                                                        "on in this process", e)
+                    self.local_only = True
+                if self.cluster is not None:
+                    break
+            t0 = time.thread_time()  # the work, not the wait for a busy machine's cores
+            try:
+                rec = evaluate(pending[i], self.payload["task"], should_stop=self.should_stop,
+                               catalog=self.payload["catalog"])
+            except Stopped:
+                raise SearchStopped from None
+            self._measure(1, time.thread_time() - t0)
+            write(rec)
+            i += 1
+            self.left -= 1
+            if (self.starter is None and self._n >= PILOT and cpu_count() > 1 and not self.local_only
+                    and self.cost * self.left > LOCAL_LIMIT_S):
+                self._start(pending[i] if i < len(pending) else pending[0])
+            if self.should_stop is not None and self.should_stop():
+                raise SearchStopped
+        if i < len(pending):
+            self.cluster_workers = self.cluster.n_workers
+            self._dask(pending[i:], write)
+
+    def _dask(self, pending: list[dict], write) -> None:
+        import queue
+
+        from ._evaluate import with_design
+
+        cluster = self.cluster
+        client = cluster.client
+        data = cluster.scattered(self.payload)
+        by_hash = {c["hash"]: c for c in pending}
+        done: queue.SimpleQueue = queue.SimpleQueue()
+        futures = []
+        pos = 0
+        flying = 0
+
+        def submit():
+            nonlocal pos, flying
+            left = len(pending) - pos
+            if self.cost > 0:
+                per = int(BATCH_S / self.cost)
+            else:  # nothing measured yet: small batches until something is
+                per = 2
+            per = max(1, min(per, 1000, -(-left // (cluster.n_workers * 3))))
+            batch = [_wire(c) for c in pending[pos:pos + per]]
+            pos += len(batch)
+            t_sent = time.perf_counter()
+            f = client.submit(evaluate_batch, batch, data, pure=False)
+            f.add_done_callback(lambda fut, n=len(batch), t=t_sent: done.put((fut, n, t)))
+            futures.append(f)
+            flying += 1
+
+        try:
+            while pos < len(pending) and flying < cluster.n_workers * 2:
+                submit()
+            while flying:
+                try:
+                    fut, n, t_sent = done.get(timeout=0.1)
+                except queue.Empty:
+                    if self.should_stop is not None and self.should_stop():
+                        raise SearchStopped from None
+                    continue
+                flying -= 1
+                recs = fut.result()
+                # Wall time from sending to the answer, per candidate, divided by the workers busy meanwhile:
+                # an upper bound of the cost on one worker that the next batches are sized from.
+                self._measure(n, (time.perf_counter() - t_sent) / max(1, min(flying + 1, cluster.n_workers)))
+                for rec in recs:
+                    write(with_design(rec, by_hash[rec["hash"]]))
+                    self.left -= 1
+                if self.should_stop is not None and self.should_stop():
+                    raise SearchStopped
+                if pos < len(pending):
+                    submit()
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+
+    def close(self, fast: bool) -> None:
+        if self.starter is not None:
+            self.starter.abandon()
+        if self.cluster is not None:
+            self.cluster.close(fast=fast)
+            self.cluster = None
+
+
+class _OutputLock:
+    """The output file, open for appending and locked (flock) for this search: a second search on the same
+    file is refused, naming the first (its process id and command, kept beside the file in OUTPUT.lock
+    while it runs). The lock goes with the process, so a killed search leaves no lock behind."""
+
+    def __init__(self, output: Path):
+        import fcntl
+
+        self.output = output
+        self.info = output.with_name(output.name + ".lock")
+        self.file = open_append(output, str(output), DesignerError)
+        try:
+            fcntl.flock(self.file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.file.close()
+            raise DesignerError(f"{output}: another search is writing to it ({self._holder()}); wait for it to "
+                                "end, or give another output file") from None
+        except BaseException:
+            self.file.close()
+            raise
+        try:
+            fd = os.open(self.info, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_NONBLOCK
+                         | getattr(os, "O_CLOEXEC", 0), 0o644)
+            with os.fdopen(fd, "w") as f:
+                f.write(json.dumps({"pid": os.getpid(), "command": " ".join(sys.argv),
+                                    "started": time.strftime("%Y-%m-%d %H:%M:%S")}) + "\n")
+        except OSError:  # the lock holds without its note
+            pass
+
+    def _holder(self) -> str:
+        try:
+            with open_regular(self.info, str(self.info), DesignerError) as f:
+                info = json.loads(f.read(4096).decode("utf-8", "replace"))
+            return f"process {int(info['pid'])}, started {info['started']}: {str(info['command'])[:200]}"
+        except (DesignerError, OSError, ValueError, KeyError, TypeError):
+            return "its process id is not known"
+
+    def close(self) -> None:
+        try:
+            st = os.lstat(self.info)
+            if stat.S_ISREG(st.st_mode):
+                os.unlink(self.info)
+        except OSError:
+            pass
+        self.file.close()  # releases the lock
 
 
 def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, workers: int | None = None,
@@ -237,8 +516,17 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
            should_stop: Callable[[], bool] | None = None, max_candidates: int | None = None) -> SearchResult:
     """Run the search (see the module doc); writes ``output`` (JSON lines) and
     the best ``top`` designs into ``top_dir``. Ctrl-C (or ``should_stop()``
-    becoming true, checked after each batch) stops cleanly: the result says
-    ``interrupted`` and everything evaluated is in ``output``.
+    becoming true, checked between IK starts here and every 0.1 s while workers
+    run) stops cleanly: the result says ``interrupted`` and everything
+    evaluated is in ``output``.
+
+    Where candidates are evaluated: with ``workers`` or ``scheduler`` given, on
+    Dask (a local cluster of that many processes, or the running one). Without
+    either, in this process, measuring the cost per candidate; when the rest
+    would take more than ``LOCAL_LIMIT_S`` here and there is more than one core,
+    a local cluster of one worker per core starts in the background and takes
+    over once its workers are up. Batches sent to workers are sized from the
+    measured cost (about ``BATCH_S`` of work each).
     ``on_progress`` is called (in this thread) at each phase and record;
     ``max_candidates`` refuses a task with more candidates (DesignerError)."""
     catalog = task_catalog(task, source, catalog)
@@ -250,12 +538,23 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
     tell(SearchProgress("enumerating"))
     try:
         cands = candidates(task, catalog, max_candidates=max_candidates, should_stop=should_stop)
-    except SearchStopped:
+    except (SearchStopped, KeyboardInterrupt):
         res = SearchResult(0, 0, 0, [], [], interrupted=True, seconds=time.perf_counter() - t0)
         tell(SearchProgress("done"))
         return res
     if not cands:
         raise DesignerError(f"{source}: no robot can be built from {', '.join(task.modules)} within the task's limits")
+    lock = _OutputLock(output)
+    try:
+        return _search_locked(task, catalog, output, lock.file, cands, key, task_data, t0, tell, top=top,
+                              workers=workers, scheduler=scheduler, progress=progress, top_dir=top_dir,
+                              should_stop=should_stop)
+    finally:
+        lock.close()
+
+
+def _search_locked(task, catalog, output, f, cands, key, task_data, t0, tell, *, top, workers, scheduler, progress,
+                   top_dir, should_stop) -> SearchResult:
     done = read_results(output, key)
     resumed = sum(1 for c in cands if c["hash"] in done)
     by_size: dict[int, list[dict]] = {}
@@ -271,59 +570,59 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
         return SearchProgress(phase, len(cands), state["todo"], result.evaluated, reaching[0], state["size"],
                               result.evaluated / secs if secs > 0 else 0.0, rec)
 
-    cluster = None
     bar = None
     interrupted = False
-    with open_append(output, str(output), DesignerError) as f:
-        if output.stat().st_size and not _ends_with_newline(output):
-            f.write("\n")
+    if output.stat().st_size and not _ends_with_newline(output):
+        f.write("\n")
 
-        def write(rec):
-            f.write(json.dumps(rec, separators=(",", ":")) + "\n")
-            f.flush()
-            done[rec["hash"]] = rec
-            result.evaluated += 1
-            reaching[0] += bool(rec["score"]["feasible"])
-            tell(snapshot("evaluating", rec))
+    def write(rec):
+        f.write(json.dumps(rec, separators=(",", ":")) + "\n")
+        f.flush()
+        done[rec["hash"]] = rec
+        result.evaluated += 1
+        reaching[0] += bool(rec["score"]["feasible"])
+        if bar is not None:
+            bar.update(1)
+        tell(snapshot("evaluating", rec))
 
-        try:
-            show = progress if progress is not None else sys.stderr.isatty()
-            todo = [c for c in cands if c["hash"] not in done]
-            state["todo"] = len(todo)
-            if show and todo:
-                from tqdm import tqdm
+    todo = [c for c in cands if c["hash"] not in done]
+    state["todo"] = len(todo)
+    evaluator = _Evaluator({"task": task_data, "catalog": catalog}, workers, scheduler, len(todo), should_stop,
+                           lambda phase: tell(snapshot(phase)))
+    try:
+        show = progress if progress is not None else sys.stderr.isatty()
+        if show and todo:
+            from tqdm import tqdm
 
-                bar = tqdm(total=len(todo), unit="cand", file=sys.stderr, desc="candidates")
-            for size in sorted(by_size):
-                if not task.exhaustive and task.objective[0] == "modules":
-                    feasible = sum(1 for r in done.values() if r["score"]["feasible"] and r["modules"] < size)
-                    if feasible >= top:
-                        result.stopped_after = size - 1
-                        break
-                pending = [c for c in by_size[size] if c["hash"] not in done]
-                if not pending:
-                    continue
-                if should_stop is not None and should_stop():
-                    raise SearchStopped
-                state["size"] = size
-                if cluster is None:
-                    tell(snapshot("starting workers"))
-                    cluster = _Cluster(workers, scheduler)
-                t_eval = state["t_eval"] = time.perf_counter()
-                tell(snapshot("evaluating"))
-                try:
-                    _evaluate_all(cluster, pending, task_data, write, bar, should_stop)
-                finally:
-                    result.eval_seconds += time.perf_counter() - t_eval
-                    state["eval_before"], state["t_eval"] = result.eval_seconds, None
-        except (KeyboardInterrupt, SearchStopped):
-            interrupted = True
-        finally:
-            if bar is not None:
-                bar.close()
-            if cluster is not None:
-                cluster.close()
+            bar = tqdm(total=len(todo), unit="cand", file=sys.stderr, desc="candidates")
+        for size in sorted(by_size):
+            if not task.exhaustive and task.objective[0] == "modules":
+                feasible = sum(1 for h, r in done.items() if r["score"]["feasible"] and r["modules"] < size
+                               and h in wanted)
+                if feasible >= top:
+                    result.stopped_after = size - 1
+                    break
+            pending = [c for c in by_size[size] if c["hash"] not in done]
+            if not pending:
+                continue
+            if should_stop is not None and should_stop():
+                raise SearchStopped
+            state["size"] = size
+            t_eval = state["t_eval"] = time.perf_counter()
+            tell(snapshot("evaluating"))
+            try:
+                evaluator.run(pending, write)
+            finally:
+                result.eval_seconds += time.perf_counter() - t_eval
+                state["eval_before"], state["t_eval"] = result.eval_seconds, None
+    except (KeyboardInterrupt, SearchStopped):
+        interrupted = True
+    finally:
+        if bar is not None:
+            bar.close()
+        evaluator.close(fast=interrupted)
     result.interrupted = interrupted
+    result.workers_used = evaluator.cluster_workers
     result.seconds = time.perf_counter() - t0
     result.rate = result.evaluated / result.eval_seconds if result.eval_seconds > 0 else 0.0
     result.records = sorted((r for h, r in done.items() if h in wanted), key=lambda r: rank_key(r, task.objective))
@@ -340,15 +639,37 @@ def _ends_with_newline(path: Path) -> bool:
         return f.read(1) == b"\n"
 
 
+_TOP_FILE = re.compile(r"rank[0-9]+_[0-9a-f]{16}(_q_[A-Za-z_][A-Za-z0-9_.-]{0,63})?\.json")
+
+
+def _remove_stale(folder: Path, keep: set[str]) -> None:
+    """Remove the rank files of an earlier search from ``folder`` (regular files named like this search's
+    own, rankK_<hash>[_q_<target>].json, that this one does not write; links and anything else are left),
+    so that after a resume the folder holds what an uninterrupted search leaves."""
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        if name in keep or not _TOP_FILE.fullmatch(name):
+            continue
+        try:
+            if stat.S_ISREG(os.lstat(folder / name).st_mode):
+                os.unlink(folder / name)
+        except OSError:
+            pass
+
+
 def write_top(records: list[dict], folder: Path, catalog, task: TaskDocument) -> list[dict]:
     """The best records as design files (joint values at the first target's
     solution) and, per target, a joint-values file for ``designer fk --q``."""
     target = OutputFolder(folder, DesignerError)  # new files only: no link followed, none written through
     names = [f"rank{rank}_{rec['hash']}" for rank, rec in enumerate(records, 1)]
-    target.check([f"{n}.json" for n in names]
-                 + [f"{n}_q_{t['target']}.json" for n, rec in zip(names, records) for t in rec["targets"]])
-    if not records:
-        target.root.mkdir(parents=True, exist_ok=True)
+    files = ([f"{n}.json" for n in names]
+             + [f"{n}_q_{t['target']}.json" for n, rec in zip(names, records) for t in rec["targets"]])
+    target.check(files)
+    target.root.mkdir(parents=True, exist_ok=True)
+    _remove_stale(target.root, set(files))
     out = []
     for rank, rec in enumerate(records, 1):
         d = parse_design_document(rec["design"], f"candidate {rec['hash']}", catalog)

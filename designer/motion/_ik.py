@@ -84,6 +84,15 @@ def moving_axes(model, link: int) -> tuple[np.ndarray, list]:
     return np.array(sorted(free), dtype=int), [c for c, t in zip(loops, taken) if t]
 
 
+def _moving_axes(model, link: int):
+    """moving_axes, kept on the model (it is immutable)."""
+    cache = model.__dict__.setdefault("_ik_moving", {})
+    got = cache.get(link)
+    if got is None:
+        got = cache[link] = moving_axes(model, link)
+    return got
+
+
 def _left_jacobian_inverse(phi: np.ndarray) -> np.ndarray:
     """J_l(phi)^-1 of SO(3): d(log R)/dt = J_l^-1 w for Rdot = [w] R.
 
@@ -144,8 +153,84 @@ def _errors(T, target_R, target_p):
     return e_w, e_p
 
 
+_KERNEL = None
+
+
+def _kernel():
+    """designer.motion._ik_kernel, imported (numba) on the first solve."""
+    global _KERNEL
+    if _KERNEL is None:
+        from . import _ik_kernel
+
+        _KERNEL = _ik_kernel
+    return _KERNEL
+
+
+def _prepared(model, link: int):
+    """What the compiled solve needs of ``model`` for ``link``, kept on the model (it is immutable):
+    (root-to-link path, limits low, high, wrapping axes)."""
+    cache = model.__dict__.setdefault("_ik_prepared", {})
+    got = cache.get(link)
+    if got is None:
+        from ..kinematics import tree_path
+
+        got = cache[link] = (np.array(tree_path(model, link), dtype=np.int64),
+                             np.ascontiguousarray(model.limits[:, 0], dtype=float),
+                             np.ascontiguousarray(model.limits[:, 1], dtype=float),
+                             np.ascontiguousarray(_wrapping_axes(model)))
+    return got
+
+
 def _solve_once(model, q0, link, target_R, target_p, free, chords, *, position_only, max_iter,
                 tol_pos, tol_rot, damping, closure_weight):
+    """One LM solve from q0: the compiled kernel (``_ik_kernel.lm_tree``, the same steps) when no loop through
+    joints is moved, else the numpy loop below."""
+    if chords:
+        return _solve_once_numpy(model, q0, link, target_R, target_p, free, chords, position_only=position_only,
+                                 max_iter=max_iter, tol_pos=tol_pos, tol_rot=tol_rot, damping=damping,
+                                 closure_weight=closure_weight)
+    path, lo, hi, wrap = _prepared(model, link)
+    has_R = target_R is not None
+    R_t = np.ascontiguousarray(target_R, dtype=float) if has_R else np.eye(3)
+    q = np.empty(model.n_axes)
+    err = np.empty(6)
+    it, stalled, ok = _kernel().lm_tree(*model._program, path, int(link), np.array(q0, dtype=float),
+                                        np.ascontiguousarray(free, dtype=np.int64), lo, hi, wrap, has_R,
+                                        bool(has_R and not position_only), R_t,
+                                        np.ascontiguousarray(target_p, dtype=float), int(max_iter), float(tol_pos),
+                                        float(tol_rot), float(damping), q, err)
+    return q, err[:3], err[3:], np.zeros(0), int(it), bool(stalled), bool(ok)
+
+
+class TreeSolver:
+    """Many solves for one link of one model, with what they share prepared once: the lean entry the task
+    search uses (``solve_ik`` checks its arguments on every call). Only for a link that no loop through
+    joints touches (``usable``); ``solve`` is then ``solve_ik(model, q0, link, target, restarts=0)``'s
+    joint values: the same compiled solve, without the checks and the message."""
+
+    def __init__(self, model, link: int):
+        free, chords = _moving_axes(model, link)
+        self.usable = not chords
+        self.model, self.link = model, int(link)
+        self._program = model._program
+        self._free = np.ascontiguousarray(free, dtype=np.int64)
+        self._path, self._lo, self._hi, self._wrap = _prepared(model, link)
+        self._q = np.empty(model.n_axes)
+        self._err = np.empty(6)
+        self._eye = np.eye(3)
+
+    def solve(self, q0, target_R, target_p, *, position_only: bool, max_iter: int, tol_pos: float, tol_rot: float,
+              damping: float = 1e-3) -> np.ndarray:
+        has_R = target_R is not None
+        _kernel().lm_tree(*self._program, self._path, self.link, np.array(q0, dtype=float), self._free, self._lo,
+                          self._hi, self._wrap, has_R, has_R and not position_only,
+                          target_R if has_R else self._eye, target_p, int(max_iter), float(tol_pos), float(tol_rot),
+                          float(damping), self._q, self._err)
+        return self._q.copy()
+
+
+def _solve_once_numpy(model, q0, link, target_R, target_p, free, chords, *, position_only, max_iter,
+                      tol_pos, tol_rot, damping, closure_weight):
     lo, hi = model.limits[:, 0], model.limits[:, 1]
     wrap = _wrapping_axes(model)
     q = _limit(np.array(q0, dtype=float), lo, hi, wrap)
@@ -275,8 +360,8 @@ def solve_ik(
         target_R, target_p = target[:3, :3], target[:3, 3]
     assert max_iter >= 0 and tol_pos > 0 and tol_rot > 0 and damping > 0 and restarts >= 0 and closure_weight >= 0
 
-    free, chords = moving_axes(model, link)
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    free, chords = _moving_axes(model, link)
+    gen = rng if isinstance(rng, np.random.Generator) else None  # made at the first restart
     lo, hi = model.limits[:, 0], model.limits[:, 1]
 
     best = None
@@ -287,6 +372,8 @@ def solve_ik(
     for attempt in range(attempts):
         if attempt:
             start = np.array(q0, dtype=float)
+            if gen is None:
+                gen = np.random.default_rng(rng)
             start[free] = gen.uniform(lo[free], hi[free])
         q, e_w, e_p, c, it, stalled, ok = _solve_once(
             model, start, link, target_R, target_p, free, chords,
