@@ -20,7 +20,9 @@ from ..model import DesignerError
 from ._events import PageEvent
 from ._explorer import (
     EDITED,
+    TIE_RULE,
     describe_types,
+    distinct_digits,
     has_pose_targets,
     score_text,
     targets_text,
@@ -86,15 +88,19 @@ def results_markdown(explorer, st) -> Md:
     # Narrow enough for the panel: short headers and the hash's first characters.
     rows = ["| # | robot | reaches | manip. | margin | dof | hash |",
             "|---|---|---|---|---|---|---|"]
-    for k, rec in enumerate(st.results[:RESULTS_SHOWN], 1):
+    shown = st.results[:RESULTS_SHOWN]
+    dm = distinct_digits([r["score"]["min_manipulability"] for r in shown], 3)
+    dt = distinct_digits([r["score"]["torque_margin"] for r in shown], 2)
+    for k, rec in enumerate(shown, 1):
         s = rec["score"]
         try:
             dof = explorer.result_metrics(rec)["dof"]
         except Exception:  # noqa: BLE001 - a row without metrics is still a row
             dof = "?"
         rows.append(f"| {k} | {cell(describe_types(rec))} | {cell(s['reached'])}/{n_targets} | "
-                    f"{cell(score_text(s['min_manipulability'], 3))} | {cell(score_text(s['torque_margin'], 2))} | "
+                    f"{cell(score_text(s['min_manipulability'], dm))} | {cell(score_text(s['torque_margin'], dt))} | "
                     f"{cell(dof)} | {cell(rec['hash'][:HASH_SHOWN])} |")
+    rows.append(f"\n{TIE_RULE}")
     more = len(st.results) - RESULTS_SHOWN
     if more > 0:
         rows.append(f"\n... and {more} more in the Result list below.")

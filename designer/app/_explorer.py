@@ -2,20 +2,23 @@
 
 The app owns one Explorer, shared by every page like the design itself: the
 task (loaded from ``examples/tasks``, uploaded, or edited in the page), the
-search running on it (a thread around ``designer.explore.search``, whose
-Dask cluster is started for the search and stopped after it: by default
-one worker process less than the machine has cores, so the page keeps one)
-and its ranked results. Pages only show its state; opening a result is a
+search running on it (a thread around ``designer.explore.search``: by
+default it evaluates in this process, and a long task also on a local Dask
+cluster of one worker per core, started for the search and stopped after
+it; ``workers`` or ``scheduler`` put every candidate on Dask) and its ranked
+results. Pages only show its state; opening a result is a
 session edit like opening a file (undoable).
 
 A search writes every record to a JSON-lines file in a folder of its own
-(removed when the designer stops); the best ``KEEP`` records are kept in
+(removed when the designer stops; one left by a designer that was killed is
+removed when the next one starts: a lock file inside tells them apart); the best ``KEEP`` records are kept in
 memory for the page. A task with more than ``MAX_CANDIDATES`` candidates is
 refused: that is a job for ``designer search`` on a cluster.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import tempfile
@@ -189,21 +192,85 @@ def edited_task(task, *, modules: str, max_modules: int, twists: str, floor: boo
     return parse_task(data, "the Explore tab")
 
 
+# ------------------------------------------------------------ search folders
+FOLDER_PREFIX = "modular-designer-search-"
+_LOCK_NAME = ".in-use"
+STALE_UNLOCKED_S = 3600.0  # a folder of an older designer (no lock file inside) untouched this long is left over
+
+
+def _new_folder():
+    """A new folder for this designer's searches in the temp folder, and its lock: a file inside held
+    with flock while the designer runs, so the next designer to start can tell a left-over folder (its
+    designer was killed) from one in use. Left-over folders are removed first."""
+    import fcntl
+
+    remove_stale_folders()
+    folder = Path(tempfile.mkdtemp(prefix=FOLDER_PREFIX))
+    fd = os.open(folder / _LOCK_NAME, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
+    lock = os.fdopen(fd, "w")
+    fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    return folder, lock
+
+
+def remove_stale_folders(tmp: str | None = None, now: float | None = None) -> list[Path]:
+    """Remove the search folders (``modular-designer-search-*`` in the temp folder, ours, real folders)
+    that no running designer holds: their lock file can be locked, or, without one (an older designer),
+    nothing in them changed for STALE_UNLOCKED_S. Returns what was removed."""
+    import fcntl
+    import stat
+
+    base = Path(tmp or tempfile.gettempdir())
+    now = time.time() if now is None else now
+    removed = []
+    try:
+        names = [n for n in os.listdir(base) if n.startswith(FOLDER_PREFIX)]
+    except OSError:
+        return removed
+    for name in names:
+        path = base / name
+        try:
+            st = os.lstat(path)
+            if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+                continue
+            try:
+                fd = os.open(path / _LOCK_NAME, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK)
+            except FileNotFoundError:
+                newest = max([st.st_mtime] + [e.stat(follow_symlinks=False).st_mtime for e in os.scandir(path)])
+                if now - newest < STALE_UNLOCKED_S:
+                    continue
+            else:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    continue  # a running designer's
+                finally:
+                    os.close(fd)
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+        except OSError:
+            continue
+    return removed
+
+
 # ------------------------------------------------------------ the explorer
 class Explorer:
     def __init__(self, catalog: Callable[[], object], tasks_dir: Path | None, *, workers: int | None = None,
                  scheduler: str | None = None, on_change: Callable[[], None] = lambda: None):
-        import os
-
+        try:
+            remove_stale_folders()  # left by a designer that was killed
+        except Exception:  # noqa: BLE001 - tidying must not stop the designer
+            pass
         self._catalog = catalog
         self.tasks_dir = Path(tasks_dir) if tasks_dir else None
-        self.workers = workers if workers else max(1, (os.cpu_count() or 1) - 1)
+        # None: the search decides (here first, then on one local worker per core for a long task).
+        self.workers = workers or None
         self.scheduler = scheduler
         self._on_change = on_change
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._folder: Path | None = None
+        self._folder_lock = None  # an open file inside the folder, flock'ed while this designer runs
         self._runs = 0
         self._metrics: dict[str, dict] = {}
         self._task = None
@@ -274,7 +341,7 @@ class Explorer:
             if self._state["running"]:
                 raise DesignerError("a search is running already")
             if self._folder is None:
-                self._folder = Path(tempfile.mkdtemp(prefix="modular-designer-search-"))
+                self._folder, self._folder_lock = _new_folder()
             self._runs += 1
             out = self._folder / f"search-{self._runs}.jsonl"
             self._stop.clear()
@@ -293,7 +360,7 @@ class Explorer:
             if not self._state["running"]:
                 return False
             self._stop.set()
-            self._state["message"] = "stopping (after the candidates being evaluated)..."
+            self._state["message"] = "stopping..."
         self._on_change()
         return True
 
@@ -316,6 +383,9 @@ class Explorer:
             return
         if self._folder is not None:
             shutil.rmtree(self._folder, ignore_errors=True)
+        if self._folder_lock is not None:
+            self._folder_lock.close()
+            self._folder_lock = None
 
     def _progress(self, p) -> None:
         from ..explore import rank_key
@@ -426,6 +496,21 @@ class Explorer:
 
 def describe_types(rec: dict) -> str:
     return ", ".join(f"{n} {t}" for t, n in rec.get("types", {}).items())
+
+
+TIE_RULE = ("Ranked by: reaching every target, then more targets, then the objective in order (fewest modules, "
+            "largest least manipulability, best torque margin: compared at full precision), then the smaller "
+            "residual, then the hash.")
+
+
+def distinct_digits(values, least: int = 3, most: int = 12) -> int:
+    """Significant digits (from ``least``, at most ``most``) that show neighbouring values that differ as
+    different numbers, so two ranks never look tied when their scores are not."""
+    vals = [v for v in values if v is not None]
+    for d in range(least, most + 1):
+        if all(f"{a:.{d}g}" != f"{b:.{d}g}" for a, b in zip(vals, vals[1:]) if a != b):
+            return d
+    return most
 
 
 def score_text(x: float | None, digits: int = 4) -> str:

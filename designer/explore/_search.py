@@ -149,10 +149,10 @@ def cpu_count() -> int:
 class _Cluster:
     """A Dask client on a local cluster (started and stopped here) or a running scheduler.
 
-    The local cluster is started with SIGINT blocked in the starting thread: the cluster's event-loop thread
-    and, through it, every worker process inherit that mask (a blocked signal stays blocked across fork and
-    exec), so a Ctrl-C at the terminal, which reaches the whole process group, reaches only this process;
-    the thread that waits for the start is never blocked, so a Ctrl-C during the start is not lost."""
+    SIGINT is never ignored here (that lost a Ctrl-C during the start): the cluster starts in a thread of
+    its own (``_ClusterStarter``) while the search's thread stays free to take Ctrl-C, and each worker
+    process ignores SIGINT from its start (``_worker``, a Dask preload), so a terminal's Ctrl-C, which
+    reaches the whole process group, is acted on by this process alone."""
 
     def __init__(self, workers: int | None, scheduler: str | None):
         self.cluster = None
@@ -174,9 +174,6 @@ class _Cluster:
         from distributed.security import Security
 
         env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
-        blocked = hasattr(signal, "pthread_sigmask")
-        if blocked:
-            old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             # Loopback only, and mutual TLS with a certificate made for this cluster: a Dask
             # scheduler runs whatever a client sends it, so no other local user may connect.
@@ -191,15 +188,12 @@ class _Cluster:
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             protocol="tls://", security=security, dashboard_address="127.0.0.1:0",
                                             scheduler_kwargs={"dashboard": False}, silence_logs=logging.CRITICAL,
-                                            env=env)
+                                            env=env, preload=["designer.explore._worker"])
             self.client = Client(self.cluster, security=security)
             self._close_http()
         except BaseException:
             self.close(fast=True)
             raise
-        finally:
-            if blocked:
-                signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
     def _close_http(self) -> None:
         """Stop the plain-HTTP servers of the scheduler and the workers (they listen even with no routes)."""
@@ -261,7 +255,7 @@ class _Cluster:
 
 
 class _ClusterStarter:
-    """A local cluster started in a background thread (SIGINT blocked there: see _Cluster) and warmed up:
+    """A cluster started in a background thread (the search's thread stays free: see _Cluster) and warmed up:
     each worker evaluates one candidate (imports, compiled kernels), so it is ready when ``ready()``."""
 
     def __init__(self, workers: int | None, scheduler: str | None, payload: dict, warm: dict | None):
@@ -274,8 +268,6 @@ class _ClusterStarter:
         self._thread.start()
 
     def _start(self, workers, scheduler, payload, warm):
-        if hasattr(signal, "pthread_sigmask"):
-            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         cluster = None
         try:
             cluster = _Cluster(workers, scheduler)

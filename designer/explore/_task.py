@@ -153,6 +153,16 @@ class TaskDocument(_Strict):
 
     _base = field_validator("base")(classmethod(lambda cls, v: _rigid(v)))
 
+    @field_validator("modules")
+    @classmethod
+    def _some_module(cls, v):
+        for name, x in v.items():
+            if isinstance(x, int) and not 0 <= x <= MAX_MODULES:
+                raise ValueError(f"{name}: the most of a type is 0 to {MAX_MODULES}, got {x}")
+        if sum(x if isinstance(x, int) else x.max for x in v.values()) < 1:
+            raise ValueError("at least one module must be allowed: every type's most is 0")
+        return v
+
     @model_validator(mode="after")
     def _checks(self) -> "TaskDocument":
         names = [o.name for o in self.obstacles]
