@@ -7,9 +7,10 @@ candidates per second with 1 and 2 local Dask workers.
     python bench/bench_explore.py --max-n 4       # largest assembly with twist 0 (all twists: one less)
 
 The search runs the candidates of examples/tasks/reach_three.json (1657 arms of up to three RobMAT
-modules, every one evaluated) on a local cluster of 1, then 2 worker processes; each worker first
-evaluates a few candidates (numba's compiled kernels load once per process), then the clock runs from
-the first submission to the last result. Aim: 2 workers at least 1.8 times one.
+modules, every one evaluated) in this process, then on a local cluster of 1, then 2 worker processes;
+each worker first evaluates a few candidates (numba's compiled kernels load once per process), then the
+clock runs from the first submission to the last result. Aim (issue 19): 2 workers at least 1.8 times one
+process. Last, `designer search` on the example, end to end, twice (aim: 5 s or less on an idle machine).
 """
 
 from __future__ import annotations
@@ -46,8 +47,15 @@ def bench_enumerate(max_n: int) -> list[dict]:
 
 
 def bench_search(workers_list=(1, 2)) -> list[dict]:
-    from designer.explore._evaluate import evaluate_batch
-    from designer.explore._search import _Cluster, _evaluate_all, candidates
+    """Candidates per second of reach_three (every candidate evaluated): in this process, then on a local
+    cluster of 1 and 2 workers (warmed up first; the clock runs from the first batch sent to the last record,
+    batches sized from the measured cost as the search does); then `designer search` end to end, as a user
+    runs it (a new process, default placement)."""
+    import subprocess
+    import tempfile
+
+    from designer.explore._evaluate import evaluate, evaluate_batch
+    from designer.explore._search import _Cluster, _Evaluator, _wire, candidates
     from designer.explore._task import load_task, task_catalog
 
     task, source = load_task(ROOT / "examples" / "tasks" / "reach_three.json")
@@ -55,10 +63,8 @@ def bench_search(workers_list=(1, 2)) -> list[dict]:
     cat = task_catalog(task, source)
     cands = candidates(task, cat)
     task_data = task.model_dump(mode="json")
-    from designer.explore._evaluate import evaluate
-
     rows = []
-    evaluate(cands[40], task_data)  # compiled kernels loaded
+    evaluate(cands[-1], task_data)  # compiled kernels loaded
     t0 = time.perf_counter()
     for c in cands:
         evaluate(c, task_data)
@@ -66,25 +72,47 @@ def bench_search(workers_list=(1, 2)) -> list[dict]:
     rows.append({"workers": "none (in this process, no Dask)", "candidates": len(cands), "seconds": round(dt, 2),
                  "candidates_per_s": round(len(cands) / dt, 1)})
     print(json.dumps(rows[-1]), flush=True)
+    payload = {"task": task_data, "catalog": cat}
     for n in workers_list:
         cluster = _Cluster(n, None)
         try:
-            warm = [cluster.client.submit(evaluate_batch, cands[37:40], task_data, pure=False, workers=[w])
-                    for w in cluster.client.scheduler_info()["workers"]]
+            data = cluster.scattered(payload)
+            warm = [cluster.client.submit(evaluate_batch, [_wire(c) for c in cands[37:40]], data, pure=False,
+                                          workers=[w]) for w in cluster.client.scheduler_info()["workers"]]
             cluster.client.gather(warm)
+            ev = _Evaluator(payload, n, None, len(cands), None, lambda _p: None)
+            ev.cluster = cluster
+            ev.cost = dt / len(cands)  # the cost measured in this process sizes the first batches
             out = []
             t0 = time.perf_counter()
-            _evaluate_all(cluster, cands, task_data, out.append, None)
-            dt = time.perf_counter() - t0
+            ev.run(cands, out.append)
+            dtn = time.perf_counter() - t0
         finally:
             cluster.close()
-        rows.append({"workers": n, "candidates": len(out), "seconds": round(dt, 2),
-                     "candidates_per_s": round(len(out) / dt, 1)})
+        rows.append({"workers": n, "candidates": len(out), "seconds": round(dtn, 2),
+                     "candidates_per_s": round(len(out) / dtn, 1)})
         print(json.dumps(rows[-1]), flush=True)
     if len(rows) == 3:
-        print(json.dumps({"speedup_2_over_1": round(rows[2]["candidates_per_s"] / rows[1]["candidates_per_s"], 2),
+        print(json.dumps({"speedup_2_workers_over_1": round(rows[2]["candidates_per_s"] / rows[1]["candidates_per_s"], 2),
+                          "speedup_2_workers_over_one_process": round(rows[2]["candidates_per_s"]
+                                                                      / rows[0]["candidates_per_s"], 2),
                           "cores": os.cpu_count(), "load_average": [round(x, 2) for x in os.getloadavg()]}),
               flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        for run in (1, 2):
+            t0 = time.perf_counter()
+            p = subprocess.run([sys.executable, "-m", "designer.cli", "search",
+                                str(ROOT / "examples" / "tasks" / "reach_three.json"), "-o", f"{tmp}/r{run}.jsonl",
+                                "--no-progress"], capture_output=True, text=True, cwd=tmp,
+                               env=os.environ | {"PYTHONPATH": str(ROOT)})
+            wall = time.perf_counter() - t0
+            summary = json.loads(p.stdout) if p.returncode in (0, 1) else {"error": p.stderr[-500:]}
+            rows.append({"command": "designer search examples/tasks/reach_three.json", "run": run,
+                         "wall_s": round(wall, 2), "evaluated": summary.get("evaluated"),
+                         "reach_every_target": summary.get("reach_every_target"),
+                         "workers": summary.get("workers"), "top": [t["hash"] for t in summary.get("top", [])],
+                         "load_average": [round(x, 2) for x in os.getloadavg()]})
+            print(json.dumps(rows[-1]), flush=True)
     return rows
 
 

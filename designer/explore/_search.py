@@ -4,13 +4,16 @@
   task's types, counts, root types and twists (rooted at the task's base
   pose, with the task's floor and obstacles as the design's environment),
   fewest modules first, then by hash.
-- Evaluation (``_evaluate.evaluate``) runs on ``dask.distributed``: a local
-  cluster of ``workers`` processes (default one per core, one thread each),
-  started and stopped here, or the cluster at ``scheduler``. Candidates go
-  out in small batches with a bounded number in flight; each record is
-  written to the output as it arrives (one JSON line, flushed), so an
-  interruption keeps everything finished so far.
-- Resume: records already in the output (same task) are not evaluated again.
+- Evaluation (``_evaluate.evaluate``): in this process, and for a long task on
+  a local ``dask.distributed`` cluster too, started in the background (see
+  ``search``); with ``workers`` or ``scheduler`` on Dask only. Batches are
+  sized from the measured cost per candidate, a bounded number in flight;
+  each record is written to the output as it arrives (one JSON line,
+  flushed), so an interruption keeps everything finished so far.
+- Resume: records already in the output (keyed by the task's fields that
+  decide a record, ``_evaluate.RECORD_FIELDS``) are not evaluated again; the
+  output is locked while a search writes it; rank files of an earlier run are
+  removed from the top folder.
 - Results do not depend on the workers: a record is a pure function of the
   candidate and the task, and the ranking is a total order on records.
 - With an objective that starts with 'modules', sizes are evaluated in turn
@@ -144,6 +147,17 @@ def cpu_count() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return os.cpu_count() or 1
+
+
+def spare_cores() -> float:
+    """Cores beyond the one this search runs on that other work leaves free (cores minus the 1-minute load
+    average; this process counts in the load). Worker processes on a busy machine only compete for the
+    same cores (measured: 2 workers at load 10 on 2 cores ran at 0.4 times this process alone)."""
+    try:
+        load = os.getloadavg()[0]
+    except OSError:
+        load = 0.0
+    return cpu_count() - max(load, 1.0)
 
 
 class _Cluster:
@@ -315,8 +329,8 @@ def _wire(candidate: dict) -> dict:
 
 
 # A task whose candidates would take longer than this in this process gets a local cluster too (started in
-# the background while this process evaluates; the workers take over once they are up). Below it, starting
-# worker processes (about 2 s of two cores) costs more than it saves.
+# the background while this process evaluates; the workers take over once they are up), if a core is spare
+# (spare_cores). Below it, starting worker processes (about 2 s of two cores) costs more than it saves.
 LOCAL_LIMIT_S = 6.0
 BATCH_S = 0.25  # aim of one batch's evaluation time on a worker
 PILOT = 4  # candidates evaluated here before the cost per candidate is trusted
@@ -381,7 +395,7 @@ class _Evaluator:
             write(rec)
             i += 1
             self.left -= 1
-            if (self.starter is None and self._n >= PILOT and cpu_count() > 1 and not self.local_only
+            if (self.starter is None and self._n >= PILOT and not self.local_only and spare_cores() >= 1.0
                     and self.cost * self.left > LOCAL_LIMIT_S):
                 self._start(pending[i] if i < len(pending) else pending[0])
             if self.should_stop is not None and self.should_stop():
@@ -515,9 +529,9 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
     Where candidates are evaluated: with ``workers`` or ``scheduler`` given, on
     Dask (a local cluster of that many processes, or the running one). Without
     either, in this process, measuring the cost per candidate; when the rest
-    would take more than ``LOCAL_LIMIT_S`` here and there is more than one core,
-    a local cluster of one worker per core starts in the background and takes
-    over once its workers are up. Batches sent to workers are sized from the
+    would take more than ``LOCAL_LIMIT_S`` here and a core is spare
+    (``spare_cores``), a local cluster of one worker per core starts in the
+    background and takes over once its workers are up. Batches sent to workers are sized from the
     measured cost (about ``BATCH_S`` of work each).
     ``on_progress`` is called (in this thread) at each phase and record;
     ``max_candidates`` refuses a task with more candidates (DesignerError)."""
