@@ -152,13 +152,15 @@ class _Context:
                                  t.angle_tolerance))
 
 
-_CONTEXTS: dict[int, tuple[dict, _Context]] = {}
+_CONTEXTS: dict[tuple[int, int], tuple[dict, object, _Context]] = {}
 
 
 def _context(task_data: dict, catalog=None) -> _Context:
-    got = _CONTEXTS.get(id(task_data))
-    if got is not None and got[0] is task_data and (catalog is None or got[1].catalog is catalog):
-        return got[1]
+    """The task's context in this process, for this catalog (None: the built-in one with the task's types)."""
+    fast = (id(task_data), id(catalog))
+    got = _CONTEXTS.get(fast)
+    if got is not None and got[0] is task_data and got[1] is catalog:
+        return got[2]
     key = (task_key(task_data), id(catalog))
     ctx = _TASKS.get(key)
     if ctx is None or (catalog is not None and ctx.catalog is not catalog):
@@ -167,7 +169,7 @@ def _context(task_data: dict, catalog=None) -> _Context:
         ctx = _TASKS[key] = _Context(task_data, catalog)
     if len(_CONTEXTS) > 64:
         _CONTEXTS.clear()
-    _CONTEXTS[id(task_data)] = (task_data, ctx)  # the dict is kept, so its id is not reused meanwhile
+    _CONTEXTS[fast] = (task_data, catalog, ctx)  # both kept, so their ids are not reused meanwhile
     return ctx
 
 
