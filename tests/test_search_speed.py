@@ -340,5 +340,5 @@ def test_ranks_show_enough_digits_and_say_the_tie_rule():
         def result_metrics(self, rec):
             return {"dof": 6}
 
-    md = str(results_markdown(Ex(), St()))
+    md = str(results_markdown(Ex(), St())).replace("\\.", ".")  # cells escape the markdown
     assert "0.012301" in md and "0.012302" in md and TIE_RULE.split(":")[0] in md
