@@ -550,7 +550,10 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
         return res
     if not cands:
         raise DesignerError(f"{source}: no robot can be built from {', '.join(task.modules)} within the task's limits")
-    lock = _OutputLock(output)
+    try:
+        lock = _OutputLock(output)
+    except KeyboardInterrupt:
+        return SearchResult(len(cands), 0, 0, [], [], interrupted=True, seconds=time.perf_counter() - t0)
     try:
         return _search_locked(task, catalog, output, lock.file, cands, key, task_data, t0, tell, top=top,
                               workers=workers, scheduler=scheduler, progress=progress, top_dir=top_dir,
@@ -561,7 +564,10 @@ def search(task: TaskDocument, catalog, output: str | Path, *, top: int = 3, wor
 
 def _search_locked(task, catalog, output, f, cands, key, task_data, t0, tell, *, top, workers, scheduler, progress,
                    top_dir, should_stop) -> SearchResult:
-    done = read_results(output, key)
+    try:
+        done = read_results(output, key)
+    except KeyboardInterrupt:  # before anything was evaluated: nothing to rank or write
+        return SearchResult(len(cands), 0, 0, [], [], interrupted=True, seconds=time.perf_counter() - t0)
     resumed = sum(1 for c in cands if c["hash"] in done)
     by_size: dict[int, list[dict]] = {}
     for c in cands:
