@@ -354,8 +354,8 @@ class Explorer:
         self._on_change()
 
     def stop(self) -> bool:
-        """Ask the running search to stop (it stops after the batches in
-        flight); False when none runs."""
+        """Ask the running search to stop (it stops at once: between two IK starts here, within 0.1 s
+        while workers run, which are then stopped); False when none runs."""
         with self._lock:
             if not self._state["running"]:
                 return False
