@@ -29,7 +29,8 @@ from designer.testing import DesignerHarness  # noqa: E402
 
 SLOW = 90_000  # ms: on 2 shared cores the page compiles shaders for several seconds
 
-JS_LINKED = """() => Object.keys(window.__viserMutable.nodeRefFromName).filter(n => n.includes('/linked_')).sort()"""
+JS_LINKED = """() => Object.keys(window.__viserMutable.nodeRefFromName)
+    .filter(n => n.includes('/linked_') && !n.endsWith('_label')).sort()"""
 
 
 @pytest.fixture

@@ -33,8 +33,10 @@ def _bus(page, line: str) -> None:
     page.client.set_gui_value(page.client.gui_by_label("linked views"), line, force=True)
 
 
-def _linked(page) -> list[str]:
-    return sorted(n for n in page.client.scene_names("/design") if "/linked_" in n)
+def _linked(page, labels: bool = False) -> list[str]:
+    """This page's linked-view marks (without the labels that name them, unless ``labels``)."""
+    return sorted(n for n in page.client.scene_names("/design") if "/linked_" in n
+                  and (labels or not n.endswith("_label")))
 
 
 def _wait_linked(page, pred, what):
@@ -97,6 +99,9 @@ def test_hover_highlights_in_this_pages_view_and_out_clears(harness):
     _wait_linked(page, lambda n: n == [f"{frame_l3}/linked_highlight"], "hovering L3")
     node = page.client.scene_node(f"{frame_l3}/linked_highlight")
     assert tuple(node.props.get("color")) == LINKED_COLOR
+    # Named by a label drawn over everything (the link may be hidden behind others).
+    label = page.client.scene_node(f"{frame_l3}/linked_label")
+    assert label.props.get("text", "").startswith("L3 (") and label.props.get("depth_test") is False
     harness.settle(other)
     assert _linked(other) == []  # the other page has its own view
     # A joint: a mark at its axis point(s) and along its axes, its child link tinted.
@@ -105,6 +110,7 @@ def test_hover_highlights_in_this_pages_view_and_out_clears(harness):
                  and sum(x.endswith("/linked_highlight") for x in n) == 1, "hovering J1")
     _bus(page, "3 out")
     _wait_linked(page, lambda n: n == [], "the pointer leaving")
+    assert _linked(page, labels=True) == []
     # Unknown names or a malformed line change nothing.
     _bus(page, "4 over link:L99")
     _bus(page, "<script>")

@@ -389,6 +389,12 @@ class LinkedViews:
                     self._nodes.append(cs.add_mesh_simple(f"{frame}/linked_highlight", *hull, color=LINKED_COLOR,
                                                           opacity=LINKED_OPACITY, cast_shadow=False,
                                                           receive_shadow=False))
+                    # Meshes have no depth_test in viser 1.1.1: a label drawn over everything says
+                    # where a link hidden behind others is (beside its module's name, not on it).
+                    centre = hull[0].mean(axis=0)
+                    self._nodes.append(cs.add_label(f"{frame}/linked_label", f"{d.layout.link_labels[ref]} "
+                                                    f"({ref.module}.{spec.name})", position=centre,
+                                                    font_screen_scale=1.0, anchor="bottom-left", depth_test=False))
             for label in t.joints:
                 marks = self._joint_marks(d, label)
                 if marks is None:
@@ -398,6 +404,9 @@ class LinkedViews:
                     self._nodes.append(cs.add_icosphere(f"{frame}/linked_joint{k}", radius=JOINT_RADIUS,
                                                         color=LINKED_COLOR, position=at, opacity=0.85,
                                                         subdivisions=2, cast_shadow=False))
+                if pts:
+                    self._nodes.append(cs.add_label(f"{frame}/linked_joint_label", label, position=pts[-1],
+                                                    font_screen_scale=1.0, anchor="top-right", depth_test=False))
                 if len(segs):
                     self._nodes.append(cs.add_line_segments(f"{frame}/linked_axes", segs, LINKED_COLOR,
                                                             thickness=3.0, thickness_units="screen"))
