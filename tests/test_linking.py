@@ -265,3 +265,24 @@ def test_doc_references_on_the_page_are_links(harness):
     wait_until(lambda: "docs/limits.md" in page.status(), 10, "the status line")
     status = next(el.content for el in page.client.gui_elements("html") if "designer-status" in (el.content or ""))
     assert '<a href="docs/limits.md"' in status
+
+
+def test_the_bridge_uses_what_viser_1_1_1_offers():
+    """The page's script needs viser's client to run a RunJavascriptMessage and
+    to expose its sendMessage on window.__viserMutable (pinned viser: an upgrade
+    that drops either fails here, and tests/test_browser_linking.py in a browser)."""
+    from pathlib import Path
+
+    import viser
+    from viser._messages import RunJavascriptMessage
+
+    assert viser.__version__ == "1.1.1"
+    assert RunJavascriptMessage(source="x").source == "x"
+    src = Path(viser.__file__).parent / "client" / "src"
+    if not src.is_dir():
+        pytest.skip("viser's client sources are not installed")
+    assert "new Function(message.source)()" in (src / "MessageHandler.tsx").read_text()
+    assert "w.__viserMutable = mutable.current" in (src / "App.tsx").read_text()
+    assert "viewerMutable.sendMessage = (message) =>" in (src / "WebsocketInterface.tsx").read_text()
+    assert "<label htmlFor={props.uuid}>" in (src / "components" / "common.tsx").read_text()
+    assert "id={uuid}" in (src / "components" / "Slider.tsx").read_text()
