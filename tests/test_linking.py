@@ -146,8 +146,9 @@ def test_a_graph_node_click_selects_its_module(harness):
     assert _linked(page) == []
 
 
-def test_moving_a_slider_highlights_its_joint_a_moment(harness):
+def test_moving_a_slider_highlights_its_joint_a_moment(harness, monkeypatch):
     page, other = harness.page(), harness.page()
+    monkeypatch.setattr(_linking, "DRAG_HOLD_S", 60.0)  # held through the moves below, however slow the machine
     page.move_slider("J3_q1", 15.0)
     names = _linked(page)
     assert any("/linked_joint" in n for n in names), names
@@ -157,6 +158,13 @@ def test_moving_a_slider_highlights_its_joint_a_moment(harness):
     t = d.type_of(j.module)
     assert joint_frame == page.link_node(j.module, t.joints[j.index].parent)
     assert _linked(other) == []
+    # The rest of the drag sends nothing more for it (one look-up and a timer per move).
+    sent = sum(1 for m in page.client.messages if "/linked_" in str(m.get("name", "")))
+    for v in (16.0, 17.0, 18.0):
+        page.move_slider("J3_q1", v)
+    assert sum(1 for m in page.client.messages if "/linked_" in str(m.get("name", ""))) == sent
+    monkeypatch.setattr(_linking, "DRAG_HOLD_S", DRAG_HOLD_S)
+    page.move_slider("J3_q1", 19.0)
     wait_until(lambda: _linked(page) == [], DRAG_HOLD_S + 10, "the drag's highlight to end")
 
 
