@@ -6,7 +6,7 @@ the panel's own elements, as a user's does: a graph node, a graph edge, an AIM
 row and column, a slider's label, a chart bar, a collision line; the page's
 script (app/_linking.py) tells the server, and what is checked is what the
 browser then holds: the cyan highlight under the right link's frame in its
-three.js scene, gone when the pointer leaves; the other way, a module
+scene tree, gone when the pointer leaves; the other way, a module
 selected in the 3-D view marks its AIM rows, graph nodes and sliders' labels
 in the panel (computed styles); doc references are links that open the doc.
 """
@@ -29,8 +29,9 @@ from designer.testing import DesignerHarness  # noqa: E402
 
 SLOW = 90_000  # ms: on 2 shared cores the page compiles shaders for several seconds
 
-JS_LINKED = """() => Object.keys(window.__viserMutable.nodeRefFromName)
-    .filter(n => n.includes('/linked_') && !n.endsWith('_label')).sort()"""
+# The scene tree's own store (nodeRefFromName keeps refs of removed nodes).
+JS_LINKED = """() => Object.entries(window.__viserSceneTree.getState())
+    .filter(([n, v]) => v && n.includes('/linked_') && !n.endsWith('_label')).map(([n, v]) => n).sort()"""
 
 
 @pytest.fixture
@@ -83,7 +84,7 @@ def test_pointing_at_the_graph_aim_sliders_and_chart_highlights_in_3d(opened):
     page.get_by_role("tab", name="Analysis").click()
     page.get_by_role("tab", name="Graph").click()
     l3 = _frame_of(h, "L3")
-    page.locator('svg.kinematic-graph g[data-link="L3"] circle').hover()
+    page.locator('svg.kinematic-graph g[data-link="L3"]').hover()
     _wait_linked(page, f"n => n.length === 1 && n[0] === {l3!r} + '/linked_highlight'", "hovering graph node L3")
     _away(page)
     _wait_linked(page, "n => n.length === 0", "leaving the graph")
