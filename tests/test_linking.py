@@ -33,8 +33,10 @@ def _bus(page, line: str) -> None:
     page.client.set_gui_value(page.client.gui_by_label("linked views"), line, force=True)
 
 
-def _linked(page) -> list[str]:
-    return sorted(n for n in page.client.scene_names("/design") if "/linked_" in n)
+def _linked(page, labels: bool = False) -> list[str]:
+    """This page's linked-view marks (without the labels that name them, unless ``labels``)."""
+    return sorted(n for n in page.client.scene_names("/design") if "/linked_" in n
+                  and (labels or not n.endswith("_label")))
 
 
 def _wait_linked(page, pred, what):
@@ -97,6 +99,9 @@ def test_hover_highlights_in_this_pages_view_and_out_clears(harness):
     _wait_linked(page, lambda n: n == [f"{frame_l3}/linked_highlight"], "hovering L3")
     node = page.client.scene_node(f"{frame_l3}/linked_highlight")
     assert tuple(node.props.get("color")) == LINKED_COLOR
+    # Named by a label drawn over everything (the link may be hidden behind others).
+    label = page.client.scene_node(f"{frame_l3}/linked_label")
+    assert label.props.get("text", "").startswith("L3 (") and label.props.get("depth_test") is False
     harness.settle(other)
     assert _linked(other) == []  # the other page has its own view
     # A joint: a mark at its axis point(s) and along its axes, its child link tinted.
@@ -105,6 +110,7 @@ def test_hover_highlights_in_this_pages_view_and_out_clears(harness):
                  and sum(x.endswith("/linked_highlight") for x in n) == 1, "hovering J1")
     _bus(page, "3 out")
     _wait_linked(page, lambda n: n == [], "the pointer leaving")
+    assert _linked(page, labels=True) == []
     # Unknown names or a malformed line change nothing.
     _bus(page, "4 over link:L99")
     _bus(page, "<script>")
@@ -140,8 +146,9 @@ def test_a_graph_node_click_selects_its_module(harness):
     assert _linked(page) == []
 
 
-def test_moving_a_slider_highlights_its_joint_a_moment(harness):
+def test_moving_a_slider_highlights_its_joint_a_moment(harness, monkeypatch):
     page, other = harness.page(), harness.page()
+    monkeypatch.setattr(_linking, "DRAG_HOLD_S", 60.0)  # held through the moves below, however slow the machine
     page.move_slider("J3_q1", 15.0)
     names = _linked(page)
     assert any("/linked_joint" in n for n in names), names
@@ -151,6 +158,13 @@ def test_moving_a_slider_highlights_its_joint_a_moment(harness):
     t = d.type_of(j.module)
     assert joint_frame == page.link_node(j.module, t.joints[j.index].parent)
     assert _linked(other) == []
+    # The rest of the drag sends nothing more for it (one look-up and a timer per move).
+    sent = sum(1 for m in page.client.messages if "/linked_" in str(m.get("name", "")))
+    for v in (16.0, 17.0, 18.0):
+        page.move_slider("J3_q1", v)
+    assert sum(1 for m in page.client.messages if "/linked_" in str(m.get("name", ""))) == sent
+    monkeypatch.setattr(_linking, "DRAG_HOLD_S", DRAG_HOLD_S)
+    page.move_slider("J3_q1", 19.0)
     wait_until(lambda: _linked(page) == [], DRAG_HOLD_S + 10, "the drag's highlight to end")
 
 
@@ -259,3 +273,24 @@ def test_doc_references_on_the_page_are_links(harness):
     wait_until(lambda: "docs/limits.md" in page.status(), 10, "the status line")
     status = next(el.content for el in page.client.gui_elements("html") if "designer-status" in (el.content or ""))
     assert '<a href="docs/limits.md"' in status
+
+
+def test_the_bridge_uses_what_viser_1_1_1_offers():
+    """The page's script needs viser's client to run a RunJavascriptMessage and
+    to expose its sendMessage on window.__viserMutable (pinned viser: an upgrade
+    that drops either fails here, and tests/test_browser_linking.py in a browser)."""
+    from pathlib import Path
+
+    import viser
+    from viser._messages import RunJavascriptMessage
+
+    assert viser.__version__ == "1.1.1"
+    assert RunJavascriptMessage(source="x").source == "x"
+    src = Path(viser.__file__).parent / "client" / "src"
+    if not src.is_dir():
+        pytest.skip("viser's client sources are not installed")
+    assert "new Function(message.source)()" in (src / "MessageHandler.tsx").read_text()
+    assert "w.__viserMutable = mutable.current" in (src / "App.tsx").read_text()
+    assert "viewerMutable.sendMessage = (message) =>" in (src / "WebsocketInterface.tsx").read_text()
+    assert "<label htmlFor={props.uuid}>" in (src / "components" / "common.tsx").read_text()
+    assert "id={uuid}" in (src / "components" / "Slider.tsx").read_text()
