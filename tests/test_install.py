@@ -113,7 +113,7 @@ def test_wheel_in_a_fresh_venv_shows_meshes_examples_and_exports_urdf(scratch):
     venv = scratch / "venv"
     run([sys.executable, "-m", "venv", venv], cwd=scratch)
     py = venv / "bin" / "python"
-    run([py, "-m", "pip", "install", "-q", whl], cwd=scratch)
+    run([py, "-m", "pip", "install", "-q", whl], cwd=scratch, timeout=900)  # about 1 GB of dependencies
 
     # The smoke script, from a folder outside the repository.
     here = scratch / "elsewhere"
@@ -174,12 +174,14 @@ def test_readme_start_block_works_pasted_as_is(scratch):
     reader.start()
     try:
         url = autosave = None
-        deadline = time.monotonic() + 240
+        # The Start block installs everything into a fresh venv first (about 1.5 GB from
+        # the package registries): 2-3 min on an idle machine, 7 at load 10-15.
+        deadline = time.monotonic() + 900
         while url is None or autosave is None:  # 'autosave: PATH' follows 'running at URL'
             try:
                 line = lines.get(timeout=max(0.1, deadline - time.monotonic()))
             except queue.Empty:
-                pytest.fail("no 'running at http://...' within 240 s:\n" + "".join(seen[-60:]))
+                pytest.fail("no 'running at http://...' within 900 s:\n" + "".join(seen[-60:]))
             if line is None:
                 pytest.fail(f"the Start block ended (exit {p.wait()}) before the designer ran:\n" + "".join(seen[-60:]))
             seen.append(line)
