@@ -179,6 +179,17 @@ def _resolve(value: Any, parameters: dict[str, float], loc: tuple) -> Any:
 class _Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
 
+    def __eq__(self, other) -> bool:
+        """Equal fields (pydantic's own first compares ``__dict__``, which also holds the
+        cached derived arrays, and numpy refuses to say whether two arrays are equal)."""
+        if self is other:
+            return True
+        if type(other) is not type(self):
+            return NotImplemented
+        return all(getattr(self, k) == getattr(other, k) for k in type(self).model_fields)
+
+    __hash__ = BaseModel.__hash__  # (defining __eq__ would otherwise drop it)
+
 
 def inertia_matrix(v) -> np.ndarray:
     ixx, iyy, izz, ixy, ixz, iyz = (float(x) for x in v)
