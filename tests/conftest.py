@@ -12,7 +12,7 @@ import pytest
 
 from designer.testing import DesignerHarness
 
-SLOW_FILES = ("test_browser.py", "test_browser_panel.py", "test_browser_tabs.py", "test_browser_view.py")
+SLOW_FILES = ()  # besides every real-browser file, test_browser*.py
 SLOW_TESTS = (
     "test_search.py::test_example_task_finds_a_three_module_arm_that_reaches_every_target_by_designer_fk",
     "test_search.py::test_results_do_not_depend_on_the_number_of_workers",
@@ -48,7 +48,7 @@ def pytest_collection_modifyitems(config, items):
         path, _, name = item.nodeid.partition("::")
         file = path.rsplit("/", 1)[-1]
         base = f"{file}::{name.split('[', 1)[0]}"
-        if file in SLOW_FILES or base in SLOW_TESTS:
+        if file.startswith("test_browser") or file in SLOW_FILES or base in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
 
 

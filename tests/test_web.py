@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -39,7 +40,10 @@ def test_opens_on_default_design_with_paper_aim(harness):
     m = page.metrics()
     assert m["modules"] == 4 and m["loops"] == 1 and m["complexity"] == 16
     svg = page.graph_svg()
-    assert svg.count("data-link=") == 8 and svg.count("data-joint=") == 4 + 2 * 4  # s: one line, c: two
+    # One circle per link; per joint one drawn line (s) or two (c), each named by its joint
+    # (the joint's group also holds a transparent line to point at, app/_linking.py).
+    assert len(re.findall(r"<circle[^>]*data-link=", svg)) == 8
+    assert len(re.findall(r"<line[^>]*data-joint=", svg)) == 4 + 2 * 4
     # Scene poses are the design's forward kinematics.
     d = harness.session.design
     model = model_of(d)
@@ -255,6 +259,7 @@ def test_each_link_mesh_is_drawn_once_per_geometry_at_its_links_pose(harness):
     for (m, link), _ in inst.items():  # every instance sits where its link's frame is
         assert np.allclose(page.mesh_pose(m, link), page.link_pose(m, link), atol=1e-5)
     mesh_msgs = [x for x in page.client.messages if x.get("type") in ("MeshMessage", "BatchedMeshesMessage")
-                 and x["name"].startswith("/design")]  # (the floor and obstacles are drawn apart)
+                 and x["name"].startswith("/design")  # (the floor and obstacles are drawn apart)
+                 and not x["name"].endswith("/linked_highlight")]  # the moved slider's joint, lit (app/_linking.py)
     # Opening the example sent the platform's geometry; the robmat ones were sent once, at connect.
     assert sorted(x["name"] for x in mesh_msgs) == sorted(groups)
