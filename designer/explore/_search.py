@@ -106,6 +106,10 @@ def candidates(task: TaskDocument, catalog, *, max_candidates: int | None = None
     return out
 
 
+RECORD_START = b'{"hash":"'
+"""How every record line begins (``json.dumps(rec, separators=(",", ":"))`` with ``hash`` first)."""
+
+
 def read_results(path: Path, key: str) -> dict[str, dict]:
     """Records already in ``path`` for the task ``key``. A last line cut short
     (by a kill during a write) is removed from the file and evaluated again."""
@@ -126,6 +130,10 @@ def read_results(path: Path, key: str) -> dict[str, dict]:
             except (json.JSONDecodeError, UnicodeDecodeError):
                 if any(x.strip() for x in lines[n:]):
                     raise DesignerError(f"{path}: line {n} is not JSON; use another output file") from None
+                if not done and not line.startswith(RECORD_START):
+                    # No record before it and not the start of one: not a file this search wrote.
+                    raise DesignerError(f"{path}: line {n} is neither a search result nor one cut short by a kill; "
+                                        "use another output file or remove it") from None
                 break  # a cut last line
             if not isinstance(rec, dict) or "hash" not in rec or "score" not in rec:
                 raise DesignerError(f"{path}: line {n} is not a search result; use another output file")
