@@ -133,12 +133,16 @@ def test_usable_cpus_on_this_machine_is_within_its_affinity():
     assert 1 <= usable_cpus() <= len(os.sched_getaffinity(0))
 
 
-def test_the_explore_tab_starts_one_worker_less_than_the_usable_cpus(monkeypatch):
+def test_the_search_counts_the_usable_cpus_not_the_hosts(monkeypatch):
+    """The page's and the CLI's search size their local cluster from the CPUs a container
+    allows (a container given 2 of 64 CPUs started 63 workers)."""
     import designer
     from designer.app._explorer import Explorer
+    from designer.explore import _search
 
     monkeypatch.setattr(designer, "usable_cpus", lambda: 2)
-    assert Explorer(lambda: None, None).workers == 1
-    monkeypatch.setattr(designer, "usable_cpus", lambda: 1)
-    assert Explorer(lambda: None, None).workers == 1
+    assert _search.cpu_count() == 2
+    monkeypatch.setattr(_search.os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert _search.spare_cores() == 1  # one core is the search's own process
+    assert Explorer(lambda: None, None).workers is None  # the search decides, from the above
     assert Explorer(lambda: None, None, workers=3).workers == 3

@@ -191,7 +191,10 @@ def test_readme_start_block_works_pasted_as_is(scratch):
                 autosave = m.group(1)
         install_s = time.monotonic() - t0
         assert is_inside(autosave, state), autosave
-        with urllib.request.urlopen(url, timeout=10) as resp:
+        # The address carries the access token: the designer answers it with its cookie and a
+        # redirect to the page, as a browser would follow it (designer/app/_guard.py).
+        browser = urllib.request.build_opener(urllib.request.HTTPCookieProcessor())
+        with browser.open(url, timeout=10) as resp:
             assert resp.status == 200
             page = resp.read().decode("utf-8", "replace")
         assert "<html" in page.lower(), page[:300]

@@ -13,6 +13,8 @@ from designer.app._guard import MAX_FRAME_BYTES, MAX_UPLOAD_IN_FLIGHT_BYTES
 from designer.model._limits import limits
 from designer.testing import DesignerHarness
 
+from .waiting import wait_until
+
 PART = 512 * 1024
 
 
@@ -94,5 +96,6 @@ def test_a_frame_larger_than_the_bound_closes_the_connection():
             pass
         c.wait_for(lambda: c.closed, timeout=60, message="the connection to close")
         assert "1009" in (c.close_reason or "") or "too big" in (c.close_reason or ""), c.close_reason
-        assert t not in _held(h)
+        # The server lets go of the page (and of what it held) when it sees the close, a moment later.
+        wait_until(lambda: t not in _held(h), 60, "the refused upload's state to go")
         assert other.metrics()["modules"] >= 1  # the other page goes on

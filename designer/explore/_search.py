@@ -150,11 +150,11 @@ def read_results(path: Path, key: str) -> dict[str, dict]:
 
 
 def cpu_count() -> int:
-    """Cores this process may run on (its affinity, else os.cpu_count())."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
+    """Cores this process may use: its affinity, fewer under a container's CPU quota
+    (designer.usable_cpus: cgroup v2 cpu.max or v1 cfs quota), not the host's count."""
+    from .. import usable_cpus
+
+    return usable_cpus()
 
 
 def spare_cores() -> float:
