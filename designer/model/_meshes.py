@@ -120,6 +120,33 @@ class MeshLibrary:
             self._cache[key] = data
         return data
 
+    def check(self, name: str) -> None:
+        """Raise CatalogError unless mesh ``name`` can be read (what :meth:`load`
+        refuses, this refuses). A binary STL is checked by its structure with numpy
+        (84 + 50 n bytes, n > 0 triangles, finite vertices, one with an area) and not
+        parsed by trimesh, whose import alone costs half a second of `designer validate`;
+        any other file is loaded."""
+        p = self.path(name)
+        st = p.stat()
+        with self._lock:
+            if (p, st.st_mtime_ns, st.st_size) in self._cache:
+                return
+        if p.suffix.lower() != ".stl" or st.st_size > MAX_MESH_BYTES:
+            self.load(name)
+            return
+        data = read_mesh_bytes(p, f"mesh {name!r}")
+        n = int.from_bytes(data[80:84], "little") if len(data) >= 84 else -1
+        if n <= 0 or len(data) != 84 + 50 * n:  # an ASCII STL, or not one trimesh would read as binary
+            self.load(name)
+            return
+        rec = np.frombuffer(data, dtype=np.dtype([("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")]),
+                            count=n, offset=84)
+        v = rec["v"]
+        if not np.all(np.isfinite(v)):
+            raise CatalogError(f"mesh {name!r} cannot be read as a mesh (bad vertices or faces)")
+        if not np.any(np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1) > 0):
+            self.load(name)  # only degenerate triangles: trimesh's own verdict
+
     def check_types(self, types: Sequence) -> None:
         """Load every mesh the module types name (links' meshes and mesh
         collision shapes); the first that fails raises CatalogError naming
@@ -131,7 +158,7 @@ class MeshLibrary:
                     names += [s.file for s in link.collision if getattr(s, "type", None) == "mesh"]
                 for name in names:
                     try:
-                        self.load(name)
+                        self.check(name)
                     except CatalogError as e:
                         raise CatalogError(f"module type {t.name!r}, link {link.name!r}: {e}") from None
 
