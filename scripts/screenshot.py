@@ -26,7 +26,6 @@ from pathlib import Path
 
 from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
 
-
 ANALYSIS_TABS = ("AIM", "Graph", "Metrics", "Physics")
 
 

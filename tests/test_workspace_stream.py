@@ -17,7 +17,12 @@ from scipy.spatial import ConvexHull
 
 from designer.formats import load
 from designer.model import model_of
-from designer.motion._workspace import MAX_WORKSPACE_SAMPLES, PlyWriter, _HullKeeper, sample_workspace
+from designer.motion._workspace import (
+    MAX_WORKSPACE_SAMPLES,
+    PlyWriter,
+    _HullKeeper,
+    sample_workspace,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 RING = ROOT / "examples" / "fig3b_ring.json"
