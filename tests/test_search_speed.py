@@ -18,7 +18,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,19 +28,9 @@ from designer.explore import candidates, evaluate, parse_task, rank_key, search
 from designer.explore._task import task_catalog
 from designer.model import DesignerError
 
+from .test_search import EXAMPLE, ROOT, SMALL  # the same task files as the search tests
 from .waiting import wait_until
 
-ROOT = Path(__file__).resolve().parent.parent
-EXAMPLE = ROOT / "examples" / "tasks" / "reach_three.json"
-
-SMALL = {
-    "format": "modular-designer/task", "version": 1, "title": "two points for two modules",
-    "targets": [{"name": "a", "position": [0.12, 0.0, 0.15], "tolerance": 0.003},
-                {"name": "b", "position": [0.0, 0.1, 0.18], "tolerance": 0.003}],
-    "obstacles": [{"name": "post", "size": [0.04, 0.04, 0.4],
-                   "T_world": [[1, 0, 0, -0.2], [0, 1, 0, 0], [0, 0, 1, 0.2], [0, 0, 0, 1]]}],
-    "modules": {"robmat": 2}, "twists": 0, "ik": {"seeds": 4}, "exhaustive": True,
-}
 POSE = SMALL | {"targets": [{"name": "p", "tolerance": 0.005, "angle_tolerance": 0.1, "pose": [  # 5 reach it
     [-0.42015926573737183, -0.2116583119315369, 0.8824210731874691, -0.052945],
     [-0.21165831193153709, -0.9227387136457771, -0.32210871663093665, -0.030673],

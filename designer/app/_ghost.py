@@ -256,11 +256,7 @@ class AttachGhost:
 
     # -------------------------------------------------------- drawing
     def clear(self) -> None:
-        for h in self._nodes:
-            try:
-                h.remove()
-            except Exception:  # noqa: BLE001 - a page that just went
-                pass
+        _remove_all(self._nodes)
         self._nodes = []
         self._shown = None
         self.preview = None
@@ -628,13 +624,19 @@ class DesignPreview:
         return scene.frame_points(design, P)
 
     def clear(self) -> None:
-        for h in self._nodes:
-            try:
-                h.remove()
-            except Exception:  # noqa: BLE001 - a page that just went
-                pass
+        _remove_all(self._nodes)
         self._nodes = []
         self.shown = None
+
+
+
+def _remove_all(handles) -> None:
+    """Remove scene nodes of a page, whether or not the page is still there."""
+    for h in handles:
+        try:
+            h.remove()
+        except Exception:  # noqa: BLE001 - a page that just went
+            pass
 
 
 __all__ = ["AttachGhost", "DesignPreview", "FIT_MAX_MODULES", "PageLabels", "PortFit", "declutter", "Preview", "compute_preview",
