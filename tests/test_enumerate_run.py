@@ -125,7 +125,9 @@ def test_cli_ctrl_c_says_how_many_robots_were_written_and_the_rerun_resumes(tmp_
     args = [sys.executable, "-m", "designer.cli", "enumerate", "--types", "robmat", "--max-modules", "4", "--twists",
             "0", "--no-metrics", "-o", str(out), "--no-progress"]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    # Started with SIGINT ignored, as a background job's child is: the command takes Ctrl-C itself.
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     parts = tmp_path / "r.jsonl.parts"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(parts.glob("*.done"))) < 3:
@@ -168,9 +170,13 @@ def test_ctrl_c_on_dask_workers_stops_after_the_part_at_hand(tmp_path):
         if done == 2:
             os.kill(os.getpid(), signal.SIGINT)  # as a terminal's Ctrl-C: the loop's handler takes it
 
-    res = run_enumeration(CAT, JOB, out, workers=1, progress=False, on_part=ctrl_c)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as a terminal's Python has it
+    try:
+        res = run_enumeration(CAT, JOB, out, workers=1, progress=False, on_part=ctrl_c)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+    finally:
+        signal.signal(signal.SIGINT, before)  # a suite started as a background job ignores SIGINT
     assert res.interrupted and 2 <= res.parts_done < res.parts and not out.exists()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
     again = run_enumeration(CAT, JOB, out, progress=False)
     assert again.parts_resumed == res.parts_done and [json.loads(x)["hash"] for x in lines_of(out)] == serial_hashes(JOB)
 

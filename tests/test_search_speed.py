@@ -261,6 +261,25 @@ def test_ctrl_c_at_any_moment_stops_the_search_with_one_line(tmp_path, when):
     assert len(out.read_text().splitlines()) == summary["evaluated"] < summary["candidates"]
 
 
+@pytest.mark.parametrize("where", ["_Evaluator", "_ends_with_newline"])
+def test_ctrl_c_during_the_set_up_still_ends_in_an_interrupted_result(tmp_path, monkeypatch, where):
+    """A Ctrl-C between reading the earlier results and the first evaluation (a window the suite hit once
+    in a background run: the command printed no summary) ends like any other: interrupted, records kept."""
+    from designer.explore import _search as S
+
+    out = tmp_path / "r.jsonl"
+    first = search(parse_task(SMALL, "t"), builtin_catalog(), out, top=1, progress=False, max_candidates=10_000)
+    out.write_text(out.read_text().rstrip("\n"))  # so that the set-up looks at the end of the file
+
+    def ctrl_c(*_a, **_k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(S, where, ctrl_c)
+    res = search(parse_task(SMALL | {"exhaustive": True}, "t"), builtin_catalog(), out, top=1, progress=False)
+    assert res.interrupted and res.evaluated == 0 and res.workers_used == 0
+    assert {r["hash"] for r in res.records} == {r["hash"] for r in first.records}  # kept, ranked
+
+
 def test_the_pages_stop_takes_effect_at_the_largest_ik_settings():
     from designer.app._explorer import Explorer
 

@@ -83,8 +83,29 @@ def _type_list(text: str | None, what: str, cat, within=None) -> list[str]:
     return names
 
 
+def _take_ctrl_c() -> None:
+    """Ctrl-C stops this command whatever SIGINT handling it inherited: a shell's background job (``cmd &``),
+    nohup and some CI runners start it with SIGINT ignored, and Python keeps an ignored SIGINT. The long
+    commands (enumerate, search) install Python's own handler, so one Ctrl-C stops them cleanly."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def cmd_enumerate(a) -> int:
-    """``designer enumerate``: the command around ``designer.explore._enumerate_run.run_enumeration``."""
+    """``designer enumerate``: the command around ``designer.explore._enumerate_run.run_enumeration``; Ctrl-C
+    stops it whatever it inherited (``_take_ctrl_c``), keeping the finished parts for a rerun."""
+    _take_ctrl_c()
+    try:
+        return _enumerate_command(a)
+    except KeyboardInterrupt:  # outside the run's own handling (while it loads the catalog, say)
+        print("interrupted before any robot was written", file=sys.stderr)
+        return 130
+
+
+def _enumerate_command(a) -> int:
     from ..explore._enumerate_run import EnumerationJob, run_enumeration
 
     cat = _catalog(a.catalog)
@@ -122,14 +143,9 @@ def cmd_enumerate(a) -> int:
 def cmd_search(a) -> int:
     """``designer search``: the command around ``designer.explore.search``.
 
-    Ctrl-C stops it whatever SIGINT handling it inherited (a shell's background job starts it with SIGINT
-    ignored, and Python keeps that): the search installs Python's own handler, so one Ctrl-C stops it, the
-    records found are kept and one line says so."""
-    import signal
-    import threading
-
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    Ctrl-C stops it whatever SIGINT handling it inherited (``_take_ctrl_c``): the records found are kept
+    and one line says so."""
+    _take_ctrl_c()
     try:
         return _search_command(a)
     except KeyboardInterrupt:

@@ -576,14 +576,11 @@ def _search_locked(task, catalog, output, f, cands, key, task_data, t0, tell, *,
         done = read_results(output, key)
     except KeyboardInterrupt:  # before anything was evaluated: nothing to rank or write
         return SearchResult(len(cands), 0, 0, [], [], interrupted=True, seconds=time.perf_counter() - t0)
-    resumed = sum(1 for c in cands if c["hash"] in done)
-    by_size: dict[int, list[dict]] = {}
-    for c in cands:
-        by_size.setdefault(c["modules"], []).append(c)
-    result = SearchResult(len(cands), 0, resumed, [], [])
+    result = SearchResult(len(cands), 0, 0, [], [])
     state = {"todo": 0, "size": None, "t_eval": None, "eval_before": 0.0}
     wanted = {c["hash"] for c in cands}
-    reaching = [sum(1 for h, r in done.items() if r["score"]["feasible"] and h in wanted)]
+    reaching = [0]
+    by_size: dict[int, list[dict]] = {}
 
     def snapshot(phase: str, rec: dict | None = None) -> SearchProgress:
         secs = state["eval_before"] + (time.perf_counter() - state["t_eval"] if state["t_eval"] else 0.0)
@@ -591,9 +588,8 @@ def _search_locked(task, catalog, output, f, cands, key, task_data, t0, tell, *,
                               result.evaluated / secs if secs > 0 else 0.0, rec)
 
     bar = None
+    evaluator = None
     interrupted = False
-    if output.stat().st_size and not _ends_with_newline(output):
-        f.write("\n")
 
     def write(rec):
         f.write(json.dumps(rec, separators=(",", ":")) + "\n")
@@ -605,11 +601,19 @@ def _search_locked(task, catalog, output, f, cands, key, task_data, t0, tell, *,
             bar.update(1)
         tell(snapshot("evaluating", rec))
 
-    todo = [c for c in cands if c["hash"] not in done]
-    state["todo"] = len(todo)
-    evaluator = _Evaluator({"task": task_data, "catalog": catalog}, workers, scheduler, len(todo), should_stop,
-                           lambda phase: tell(snapshot(phase)))
+    # Everything from here to the ranking is inside one try: a Ctrl-C at any moment (even between two
+    # statements of the set-up) ends in the same interrupted result, with the records so far kept.
     try:
+        result.resumed = sum(1 for c in cands if c["hash"] in done)
+        for c in cands:
+            by_size.setdefault(c["modules"], []).append(c)
+        reaching[0] = sum(1 for h, r in done.items() if r["score"]["feasible"] and h in wanted)
+        if output.stat().st_size and not _ends_with_newline(output):
+            f.write("\n")
+        todo = [c for c in cands if c["hash"] not in done]
+        state["todo"] = len(todo)
+        evaluator = _Evaluator({"task": task_data, "catalog": catalog}, workers, scheduler, len(todo), should_stop,
+                               lambda phase: tell(snapshot(phase)))
         show = progress if progress is not None else sys.stderr.isatty()
         if show and todo:
             from tqdm import tqdm
@@ -640,9 +644,10 @@ def _search_locked(task, catalog, output, f, cands, key, task_data, t0, tell, *,
     finally:
         if bar is not None:
             bar.close()
-        evaluator.close(fast=interrupted)
+        if evaluator is not None:
+            evaluator.close(fast=interrupted)
     result.interrupted = interrupted
-    result.workers_used = evaluator.cluster_workers
+    result.workers_used = evaluator.cluster_workers if evaluator is not None else 0
     result.seconds = time.perf_counter() - t0
     result.rate = result.evaluated / result.eval_seconds if result.eval_seconds > 0 else 0.0
     result.records = sorted((r for h, r in done.items() if h in wanted), key=lambda r: rank_key(r, task.objective))
