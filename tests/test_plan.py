@@ -16,6 +16,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from designer.core import builtin_catalog
 from designer.explore import canonical_hash
 from designer.explore._canonical import Assembly, assembly_form
 from designer.explore._plan import plan, plan_document, structural_plan
@@ -229,6 +230,34 @@ def test_the_brute_force_finds_a_reroute_the_rooted_sub_assembly_misses():
     assert brute_force_distance(CAT_TRI, A, B, max_modules=4, limit=p.length) == p.length
     assert p.kept_connectors >= 1 and p.length == 2
     assert [s.action for s in p.steps] == ["connect", "disconnect"]
+
+
+def test_a_reroute_through_the_roots_symmetry_is_found():
+    """A chain hanging from the root's port 1 whose first connector turns a half turn in B. Keeping the
+    chain's two connectors in place cannot be ordered (the chain would float), but the root's own half
+    turn maps B's port 1 onto A's free port 3: dock the chain's far end there, then undock the near end.
+    The planner used to tell mappings apart by the connectors they keep alone, so it never tried the
+    root's half turn and rebuilt everything in 6 steps."""
+    A = make(CAT_TRI, ["tri"] * 4, [(0, 1, 1, 3, 0), (1, 1, 2, 3, 0), (2, 1, 3, 3, 0)])
+    B = make(CAT_TRI, ["tri"] * 4, [(0, 1, 1, 3, 2), (1, 1, 2, 3, 0), (2, 1, 3, 3, 0)])
+    p = structural_plan(A, B)
+    assert [s.action for s in p.steps] == ["connect", "disconnect"] and p.exact
+    assert brute_force_distance(CAT_TRI, A, B, max_modules=5, limit=p.length) == p.length == p.structural_length
+
+
+def test_a_best_mapping_no_order_can_do_does_not_set_the_fewest_steps():
+    """platform -1/2- robmat -1/2- robmat, where B turns the first connector a quarter turn. Keeping the
+    robmat-robmat connector is the mapping that keeps most (bound: 2 steps), but no order does it: the
+    pair would float. Found by the hypothesis test below; the fewest steps are 4, and fewest_steps says so."""
+    def chain(k):
+        return Design(modules=(Module("m1", "platform"), Module("m2", "robmat"), Module("m3", "robmat")),
+                      connections=(Connection(PortRef("m1", 1), PortRef("m2", 2), k),
+                                   Connection(PortRef("m2", 1), PortRef("m3", 2), 1)),
+                      roots=(("m1", tuple(tuple(float(i == j) for j in range(4)) for i in range(4))),),
+                      catalog=builtin_catalog())
+    p, q = structural_plan(chain(0), chain(1)), structural_plan(chain(1), chain(0))
+    assert p.length == q.length == p.structural_length == 4 and p.exact
+    assert [s.action for s in p.steps] == ["detach", "detach", "attach", "attach"]
 
 
 def relabelled(d: Design, rng: random.Random, symmetric: bool = True) -> Design:

@@ -25,13 +25,20 @@ connector of B docked once, so a plan keeping K connectors has
 ``m_A + m_B - 2 K`` steps (m = connectors; plus ``remove`` and ``place``
 when the roots' types differ, or ``place`` from empty). No edit sequence
 under the rules is shorter than the best K allows, because a connector that
-is in A and, untouched, in the result is a kept one. The mapping search
-starts from the largest common rooted sub-assembly (grown from the root
-along identical connectors: always feasible by undocking first, docking
-after) and improves it by branch and bound over every mapping (``exact``
-says whether that finished within its budget). The test suite confirms the
-lengths against a breadth-first search over every edit sequence for designs
-up to 4 modules (tests/test_plan.py).
+is in A and, untouched, in the result is a kept one; but the best K cannot
+always be ordered (its kept connectors may hang off a connector that
+changes: undocking it would leave them floating, and no docking of B joins
+them to the root first). So the mappings are taken most kept first, each
+distinct by the image and symmetry of the root and of every module with a
+kept connector (``_key``): the common rooted sub-assembly grown from the
+root, then a branch and bound over every mapping, one number of kept
+connectors at a time. A mapping no order can do by structure alone
+(``_orderable``, on the graph) is passed over; the first that can be
+ordered sets the fewest steps (``Plan.structural_length``), and its steps
+are ordered on the real design. ``exact`` says whether every search
+finished within its budget. The test suite confirms the lengths against a
+breadth-first search over every edit sequence for designs up to 4 modules
+(tests/test_plan.py; 600 random pairs agreed when this was written).
 
 Order and poses. The steps of a mapping are ordered by a depth-first search
 that applies them to the real design with the editor's own edits
@@ -71,7 +78,9 @@ PLAN_FORMAT = "modular-designer/plan"
 MAX_MAPPING_NODES = 200_000  # branch-and-bound nodes of the mapping search before it keeps the best so far
 MAX_ORDER_NODES = 2_000  # states the order search may visit per mapping
 RANDOM_POSES = 24  # seeded random poses tried at a step after the current, target and home poses
-MAX_MAPPINGS_TRIED = 6  # mappings (best first) whose orders are searched before the plan is called infeasible
+MAX_MAPPINGS_TRIED = 6  # mappings (best first, each orderable by structure) whose orders are searched on the
+# real design before the plan is called infeasible
+MAX_MAPPINGS_PER_LEVEL = 4_096  # distinct mappings collected per number of kept connectors
 
 Edge = tuple[str, int, str, int, int]  # (module, port, module, port, twist), ends ordered
 
@@ -166,28 +175,48 @@ def _grown(A: _Side, B: _Side, groups: _Groups, g_root: Symmetry) -> dict:
     return phi
 
 
-def _mappings(A: _Side, B: _Side, groups: _Groups, budget: int) -> tuple[list[_Mapping], bool]:
-    """Mappings of A's modules onto B's (root onto root), best (most kept connectors) first; whether the
-    branch and bound finished (else the best found within ``budget`` nodes)."""
+def _key(phi) -> tuple:
+    """What decides a mapping's steps: the image and symmetry of the root and of each module with a kept
+    connector (the ports its other connectors are docked again at depend on it, the root's too)."""
+    return tuple(sorted((x, y, g.key) for x, (y, g) in phi.items()))
+
+
+def _mappings(A: _Side, B: _Side, groups: _Groups, budget: int, floor: int | None = None,
+              cap: int = 64) -> tuple[list[_Mapping], bool]:
+    """Mappings of A's modules onto B's (root onto root), most kept connectors first, and whether the
+    branch and bound finished within ``budget`` nodes (and ``cap`` mappings).
+
+    ``floor`` None: the best (most kept connectors) found, with up to ``cap`` mappings that keep as many.
+    ``floor`` K: every mapping that keeps K connectors or more, distinct by ``_key`` (up to ``cap``)."""
     b_edges = set(B.edges)
     found: dict[tuple, _Mapping] = {}
+    complete = [True]
 
     def record(phi):
         kept = _kept(A, phi, b_edges)
-        key = (tuple(sorted(kept)), tuple(sorted((x, y) for x, (y, _) in phi.items())))
-        if key not in found and (len(found) < 64 or len(kept) > max(len(m.kept) for m in found.values())):
-            found[key] = _Mapping(dict(phi), kept)
+        if floor is not None and len(kept) < floor:
+            return
+        touched = {A.root} | {e[0] for e in kept} | {e[2] for e in kept}
+        phi = {x: v for x, v in phi.items() if x in touched}  # a mapped module with no kept connector is as
+        key = _key(phi)  # good as a new one: all its connectors are undocked and docked again anyway
+        if key in found:
+            return
+        if floor is None and found and len(kept) > max(len(m.kept) for m in found.values()):
+            found.clear()  # a better mapping: the ones before it are not kept
+        if len(found) >= cap:
+            complete[0] = False
+            return
+        found[key] = _Mapping(dict(phi), kept)
 
     root_syms = groups(A.types[A.root])
     for g in root_syms:
         record(_grown(A, B, groups, g))
-    best = [max(len(m.kept) for m in found.values())]
+    best = [max((len(m.kept) for m in found.values()), default=0) if floor is None else floor]
     order = A.bfs()
     by_type: dict[str, list[str]] = {}
     for m in B.ids:
         by_type.setdefault(B.types[m], []).append(m)
     nodes = [0]
-    complete = [True]
     # A's edges whose later end (in ``order``) is module i: decided once i is.
     pos = {m: i for i, m in enumerate(order)}
     closes_at: dict[int, list[Edge]] = {}
@@ -206,7 +235,8 @@ def _mappings(A: _Side, B: _Side, groups: _Groups, budget: int) -> tuple[list[_M
             return
         if i == len(order):
             if kept_n >= best[0]:
-                best[0] = kept_n
+                if floor is None:
+                    best[0] = kept_n
                 record(phi)
             return
         x = order[i]
@@ -226,17 +256,103 @@ def _mappings(A: _Side, B: _Side, groups: _Groups, budget: int) -> tuple[list[_M
             dfs(i + 1, phi, used, kept_n + gain)
             used.discard(y)
             del phi[x]
-            if not complete[0]:
+            if nodes[0] > budget:
                 return
         dfs(i + 1, phi, used, kept_n)  # x not mapped: taken away
 
     if A.types[A.root] == B.types[B.root]:
         for g in root_syms:
             dfs(1, {A.root: (B.root, g)}, {B.root}, 0)
-            if not complete[0]:
+            if nodes[0] > budget:
                 break
     ranked = sorted(found.values(), key=lambda m: -len(m.kept))
     return ranked, complete[0]
+
+
+def _ranked_mappings(A: _Side, B: _Side, groups: _Groups, budget: int, cap: int, exact: list[bool]):
+    """Every mapping (distinct by ``_key``), most kept connectors first: the best ones, then those
+    keeping one connector fewer, and so on down to none. ``exact[0]`` becomes False when a search ran out of
+    its budget or cap (the mappings are then the best found, not all)."""
+    best, ok = _mappings(A, B, groups, budget)
+    exact[0] = exact[0] and ok
+    seen = set()
+    top = max((len(m.kept) for m in best), default=0)
+    for floor in range(top, 0, -1):
+        level, ok = _mappings(A, B, groups, budget, floor, cap)
+        exact[0] = exact[0] and ok
+        for m in level:
+            if len(m.kept) != floor:
+                continue
+            key = _key(m.phi)
+            if key not in seen:
+                seen.add(key)
+                yield m
+    # Keeping nothing but the root: take A down to its root, build B on it (always orderable).
+    yield _Mapping({A.root: (B.root, next(g for g in groups(A.types[A.root]) if g.is_identity))}, [])
+
+
+def _orderable(A: _Side, ops: list["_Op"], types: dict[str, str], limit: int = MAX_ORDER_NODES) -> bool | None:
+    """Whether the ops can be done one at a time by structure alone (nothing floats, a port docks once),
+    by a depth-first search over what is done (None: gave up after ``limit`` states). The graph only: it
+    tells the mappings worth ordering on the real design (``_Planner.order``) from those no order can do."""
+    root = A.root
+    n = len(ops)
+    failed: set[frozenset] = set()
+    visits = [0]
+
+    def connected(mods: set[str], edges: set) -> bool:
+        if not mods:
+            return True
+        adj: dict[str, list[str]] = {m: [] for m in mods}
+        for a, _, b, _, _ in edges:
+            adj[a].append(b)
+            adj[b].append(a)
+        seen, stack = {root}, [root]
+        while stack:
+            for y in adj[stack.pop()]:
+                if y not in seen:
+                    seen.add(y)
+                    stack.append(y)
+        return len(seen) == len(mods)
+
+    def rec(mods: frozenset, edges: frozenset, done: frozenset) -> bool | None:
+        if len(done) == n:
+            return True
+        if done in failed:
+            return False
+        visits[0] += 1
+        if visits[0] > limit:
+            return None
+        used = {(e[0], e[1]) for e in edges} | {(e[2], e[3]) for e in edges}
+        gave_up = False
+        for i, op in enumerate(ops):
+            if i in done:
+                continue
+            a, p, b, q, _ = op.edge
+            if op.kind == "add_edge":
+                if (a in mods) + (b in mods) == 0 or (a, p) in used or (b, q) in used:
+                    continue
+                m2, e2 = mods | {a, b}, edges | {op.edge}
+            else:
+                e2 = edges - {op.edge}
+                m2 = mods
+                if not connected(set(mods), set(e2)):
+                    lone = [m for m in (a, b) if m != root and not any(m in (c[0], c[2]) for c in e2)]
+                    if not lone:
+                        continue
+                    m2 = mods - {lone[0]}
+                    if not connected(set(m2), set(e2)):
+                        continue
+            r = rec(m2, e2, done | {i})
+            if r:
+                return True
+            gave_up = gave_up or r is None
+        if gave_up:
+            return None
+        failed.add(done)
+        return False
+
+    return rec(frozenset(A.ids) if root else frozenset(), frozenset(A.edges), frozenset())
 
 
 # ------------------------------------------------------------------ steps
@@ -316,7 +432,7 @@ class Plan:
     from_hash: str | None = None
     to_hash: str = ""
     seconds: float = 0.0
-    structural_length: int = 0  # a lower bound on any plan's length (= length when the best mapping is ordered)
+    structural_length: int = 0  # the fewest steps by structure alone (= length when that order is feasible)
     final: Design | None = field(default=None, repr=False)
 
     @property
@@ -660,18 +776,32 @@ def plan(A: Design | None, B: Design, *, meshes=None, check: bool = True,
     else:
         As = _Side.of(A)
         start = A  # a robot rebuilt from A stays where A stands, in A's surroundings
-        maps, exact = _mappings(As, Bs, groups, mapping_budget) if As.types[As.root] == Bs.types[Bs.root] else ([], True)
         rebuild = len(As.edges) + 2 + len(Bs.edges)
-        structural = min([len(As.edges) + len(Bs.edges) - 2 * len(m.kept) for m in maps] + [rebuild])
+        exact_box = [True]
+        maps = (_ranked_mappings(As, Bs, groups, mapping_budget, MAX_MAPPINGS_PER_LEVEL, exact_box)
+                if As.types[As.root] == Bs.types[Bs.root] else iter(()))
+        structural = None
         found = None
-        for mp in maps[:MAX_MAPPINGS_TRIED]:
-            if len(As.edges) + len(Bs.edges) - 2 * len(mp.kept) > rebuild:
+        ordered = 0
+        for mp in maps:
+            n_steps = len(As.edges) + len(Bs.edges) - 2 * len(mp.kept)
+            if n_steps > rebuild or (structural is not None and ordered >= MAX_MAPPINGS_TRIED):
                 break
             ops, types, target = _ops_for(As, Bs, mp)
+            can = _orderable(As, ops, types)
+            if can is False:
+                continue  # no order of these steps keeps everything joined to the root
+            if can is None:
+                exact_box[0] = False
+            if structural is None:
+                structural = n_steps
+            ordered += 1
             out = planner.order(start, ops, types, _target_q(B, target), target, [])
             if out is not None:
                 found = (mp, out)
                 break
+        exact = exact_box[0]
+        structural = rebuild if structural is None else min(structural, rebuild)
         if found is not None:
             mp, steps = found
             kept_n = len(mp.kept)
@@ -763,9 +893,10 @@ class PlanDocument(_Strict):
     target: EndDoc = Field(alias="to")
     feasible: bool
     length: int = Field(ge=0, description="Number of steps.")
-    fewest_steps: int = Field(ge=0, description="No plan under the edit model has fewer steps (by structure "
-                                                "alone: the most connectors any mapping keeps); equal to length "
-                                                "when the best mapping could be ordered feasibly.")
+    fewest_steps: int = Field(ge=0, description="The fewest steps by structure alone (connectivity and free "
+                                                "ports, no collision or statics): no plan under the edit model "
+                                                "has fewer; equal to length when those steps could be ordered "
+                                                "feasibly.")
     exact: bool = Field(description="The mapping search finished (else fewest_steps is the best found within "
                                     "its budget, not a proven bound).")
     counts: dict[str, int]
