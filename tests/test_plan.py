@@ -199,7 +199,7 @@ def random_design(cat, rng: random.Random, n_max: int, loops: bool = True) -> De
     return make(cat, [types[m] for m in ids], [(idx[a], p, idx[b], q, k) for a, p, b, q, k in conns])
 
 
-@pytest.mark.parametrize("cat,seed", [(CAT_TRI, s) for s in range(8)] + [(CAT_GENDER, s) for s in range(6)])
+@pytest.mark.parametrize("cat,seed", [(CAT_TRI, s) for s in range(16)] + [(CAT_GENDER, s) for s in range(12)])
 def test_plan_length_is_the_brute_force_minimum(cat, seed):
     rng = random.Random(seed)
     A = random_design(cat, rng, 3 if seed % 2 else 4)
