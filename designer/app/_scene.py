@@ -6,6 +6,14 @@ its transform relative to that parent (``/design/m1:base/m1:end/m2:end/...``: mo
 link's name). A joint move therefore changes one frame's relative pose (the
 link just after the joint), not the world pose of every link downstream.
 
+Every ``ANCHOR_DEPTH`` levels down the tree a link is an *anchor*: its frame
+is under ``/design`` again, placed by its world pose. Names nested along a
+whole chain grow with its length, so their total grew with its square (a
+chain of 1,500 modules: 41 MiB of link names alone, each repeated by every
+child node and message: issue 24); with anchors a name has at most
+``ANCHOR_DEPTH`` components, and a joint move sends the frame after the
+joint plus at most one anchor per ``ANCHOR_DEPTH`` links below it.
+
 Geometry is sent once per kind of link: all links that share a mesh and a
 colour are one batched mesh (``/design_meshes/<mesh>``) whose instances
 carry the links' world poses and colours (a colliding link's instance turns
@@ -55,6 +63,23 @@ EE_ORIGIN_COLOR = (40, 110, 220)
 ROOT = "/design"
 MESHES = "/design_meshes"
 GRID = "/grid"
+ANCHOR_DEPTH = 32
+"""Tree levels between two anchors (module doc): names stay short, a joint move sends few frames."""
+
+
+def scene_parents(parent: np.ndarray) -> np.ndarray:
+    """Each link's parent in the scene: its parent link's index, or -1 for a molecule's root and for an
+    anchor (every ``ANCHOR_DEPTH``-th level of the tree, module doc). ``parent`` is the model's
+    (topological: a parent comes before its children)."""
+    parent = np.asarray(parent)
+    out = parent.copy()
+    depth = np.zeros(len(parent), dtype=np.int64)
+    for i, p in enumerate(parent.tolist()):
+        if p >= 0:
+            depth[i] = depth[p] + 1
+            if depth[i] % ANCHOR_DEPTH == 0:
+                out[i] = -1
+    return out
 
 
 def shape_mesh(shape, meshes=None):
@@ -146,16 +171,24 @@ class SceneView:
         # use, and not at all when the design has none (sync_environment).
         self._grid = server.scene.add_grid(GRID, width=2.0, height=2.0, cell_size=0.05, visible=False)
         self._grid_z: float | None = None
+        self._sp_cache: tuple | None = None  # (model, its scene_parents)
 
     # --------------------------------------------------------- structure
+    def _scene_parents(self, model) -> np.ndarray:
+        cached = self._sp_cache
+        if cached is None or cached[0] is not model:
+            cached = self._sp_cache = (model, scene_parents(model.parent))
+        return cached[1]
+
     def sync(self, design: Design, poses: np.ndarray) -> None:
         """Bring the scene to ``design`` at ``poses`` (T_world_link per model link)."""
         model = model_of(design)
         scene = self.server.scene
         names: dict[LinkRef, str] = {}
+        sp = self._scene_parents(model)
         for i, l in enumerate(model.links):  # topological order: a parent is named before its children
             spec = design.type_of(l.module).links[l.index]
-            p = int(model.parent[i])
+            p = int(sp[i])
             base = ROOT if p < 0 else names[model.links[p]]
             names[l] = f"{base}/{link_key(l.module, spec.name)}"
         self._drop_stale_loads(model, names)  # the rest stay; the Physics view that follows updates their bands
@@ -557,7 +590,7 @@ class SceneView:
         model = model_of(design)
         poses = np.asarray(poses, dtype=float)
         assert poses.shape == (model.n_links, 4, 4), f"expected ({model.n_links}, 4, 4) poses, got {poses.shape}"
-        parent = model.parent
+        parent = self._scene_parents(model)
         rel = poses.copy()
         has = parent >= 0
         if has.any():
@@ -593,4 +626,4 @@ class SceneView:
         return int(changed.size)
 
 
-__all__ = ["COLLIDING_COLOR", "SceneView", "group_name", "link_key", "shape_mesh"]
+__all__ = ["ANCHOR_DEPTH", "COLLIDING_COLOR", "SceneView", "group_name", "link_key", "scene_parents", "shape_mesh"]
