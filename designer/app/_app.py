@@ -24,7 +24,7 @@ from ..model import Design, DesignerError, FileFormatError, MeshLibrary, model_o
 from ..model._files import regular_files
 from ..physics import collision_model_of
 from ..session import Change, Session
-from ._camera import frame_client, opens_design
+from ._camera import opens_design
 from ._events import EventWorker, PageEvent, merge_slider_runs
 from ._explorer import Explorer
 from ._graph_svg import graph_svg
@@ -314,8 +314,8 @@ class DesignerApp:
             client = ev.extra["client"]
             if ev.client_id not in self.server.get_clients():
                 return  # closed before its panel could be built: build nothing
-            self._panels[ev.client_id] = ClientPanel(self, client)
-            frame_client(client, self.scene.frame_points(self.session.design, self.session.poses()), "Iso")
+            panel = self._panels[ev.client_id] = ClientPanel(self, client)
+            panel.frame(self.scene.frame_points(self.session.design, self.session.poses()), "Iso")
             return
         if ev.kind == "disconnect":
             self._panels.pop(ev.client_id, None)
@@ -431,7 +431,7 @@ class DesignerApp:
             points = self.scene.frame_points(change.design, self.session.poses())
             for panel in list(self._panels.values()):
                 try:
-                    frame_client(panel.client, points, "Iso")
+                    panel.frame(points, "Iso")
                 except Exception:  # noqa: BLE001 - a gone browser
                     pass
         for p in problems:

@@ -12,6 +12,14 @@ Opening a design (an example, a file, a search result, or undoing /
 redoing an open) frames it on every page; other edits keep each user's
 camera. The panel's *View* buttons frame on demand from a standard
 direction (front, side, top, iso) or the current one (Fit).
+
+Sizes are CSS pixels, the panel's unit. viser's camera message gives the
+canvas's drawing buffer instead: CSS pixels times the device pixel ratio,
+which is 2 on most laptops' screens and which viser's client lowers by up to
+a quarter while frames are slow. Each page's script (``_linking.BRIDGE_JS``)
+reports the canvas's CSS size when it changes, and that is used once known
+(``page_canvas``); a page framed before its report came is framed again when
+it comes, if its camera is still where the framing put it.
 """
 
 from __future__ import annotations
@@ -136,18 +144,35 @@ def opens_design(description: str) -> bool:
     return description.startswith("open ")
 
 
-def frame_client(client, points, view: str | None = None) -> CameraPose | None:
+def page_canvas(client, css: tuple[float, float] | None = None) -> tuple[float, float] | None:
+    """A page's canvas (width, height) in CSS pixels: ``css``, what its script reported, else the size
+    viser's camera message gives (drawing-buffer pixels: right only at a device pixel ratio of 1). None
+    before the page's first camera message."""
+    if css is not None and css[0] > 0 and css[1] > 0:
+        return float(css[0]), float(css[1])
+    try:
+        width, height = float(client.camera.image_width), float(client.camera.image_height)
+    except (AssertionError, AttributeError):  # no camera message from this page yet
+        return None
+    return (width, height) if width > 0 and height > 0 else None
+
+
+def frame_client(client, points, view: str | None = None, css: tuple[float, float] | None = None
+                 ) -> CameraPose | None:
     """Point ``client``'s camera so that ``points`` fill the free part of its
     canvas, looking from ``view`` (a name of VIEWS; None or "Fit": the
-    direction the camera looks from now). None if the page has not yet said
-    its canvas size."""
+    direction the camera looks from now). ``css``: the canvas's CSS size as
+    the page reported it (``page_canvas``). None if the page has not yet
+    said its canvas size."""
     cam = client.camera
+    size = page_canvas(client, css)
+    if size is None:
+        return None
+    width, height = size
     try:
-        width, height, fov = float(cam.image_width), float(cam.image_height), float(cam.fov)
+        fov = float(cam.fov)
         position, look_at = np.asarray(cam.position, float), np.asarray(cam.look_at, float)
     except AssertionError:  # no camera message from this page yet
-        return None
-    if width <= 0 or height <= 0:
         return None
     if view in VIEWS:
         direction = np.asarray(VIEWS[view])
@@ -182,8 +207,8 @@ class ViewControls:
 
     def frame(self, view: str | None = None) -> None:
         app = self.page.app
-        frame_client(self.page.client, app.scene.frame_points(app.session.design, app.session.poses()), view)
+        self.page.frame(app.scene.frame_points(app.session.design, app.session.poses()), view)
 
 
-__all__ = ["CameraPose", "PANEL_PX", "VIEWS", "VIEW_OPTIONS", "ViewControls", "fit_camera", "frame_client",
+__all__ = ["CameraPose", "PANEL_PX", "VIEWS", "VIEW_OPTIONS", "ViewControls", "fit_camera", "frame_client", "page_canvas",
            "free_ndc", "opens_design", "project"]

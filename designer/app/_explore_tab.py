@@ -390,8 +390,6 @@ class ExploreTab:
         """Draw the chosen result (at the pose Open would give it) in this page's view and frame both designs."""
         import numpy as np
 
-        from ._camera import frame_client
-
         value = self.result_dd.value
         short = label_hash(value)
         if short is None:
@@ -403,7 +401,7 @@ class ExploreTab:
         design, _note = ex.result_design(rec, target)
         pts = self.preview3d.show(rec["hash"][:HASH_SHOWN], design)
         s = self.app.session
-        frame_client(self.panel.client, np.concatenate([pts, self.app.scene.frame_points(s.design, s.poses())]))
+        self.panel.frame(np.concatenate([pts, self.app.scene.frame_points(s.design, s.poses())]))
         self.preview_btn.label = HIDE_PREVIEW
 
     def hide_preview(self) -> None:

@@ -497,18 +497,21 @@ def declutter(specs: list, camera, *, width: float, height: float) -> list:
     return kept
 
 
-def page_camera(client):
-    """(position, look_at, up, fov) and the canvas (width, height) this page last reported, or None."""
+def page_camera(client, css=None):
+    """(position, look_at, up, fov) and the canvas (width, height) in CSS pixels this page last reported
+    (``_camera.page_canvas``; ``css``: its script's report), or None."""
+    from ._camera import page_canvas
+
     cam = client.camera
+    size = page_canvas(client, css)
     try:
-        w, h = float(cam.image_width), float(cam.image_height)
         out = (np.asarray(cam.position, float), np.asarray(cam.look_at, float), np.asarray(cam.up_direction, float),
                float(cam.fov))
     except (AssertionError, AttributeError):
         return None, 0.0, 0.0
-    if w <= 0 or h <= 0 or not all(np.all(np.isfinite(v)) for v in out[:3]):
+    if size is None or not all(np.all(np.isfinite(v)) for v in out[:3]):
         return None, 0.0, 0.0
-    return out, w, h
+    return out, size[0], size[1]
 
 
 class PageLabels:
@@ -589,7 +592,7 @@ class PageLabels:
 
     def make(self, design: Design, modules: list[str], ports=()) -> list:
         """This page's label nodes for ``design`` (after its selection marks were cleared)."""
-        cam, w, h = page_camera(self.panel.client)
+        cam, w, h = page_camera(self.panel.client, self.panel.canvas_css)
         self.shown = declutter(self.specs(design, modules, list(ports)), cam, width=w, height=h)
         cs = self.panel.client.scene
         return [cs.add_label(s.name, s.text, position=s.local, font_screen_scale=s.scale, depth_test=s.depth_test,

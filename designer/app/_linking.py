@@ -26,7 +26,10 @@ viser's client is changed. The server reads the line strictly (at most
 ``MAX_TOKENS`` tokens of a fixed form, each resolved against the design;
 anything else is ignored) and draws the highlight in that page's own scene.
 Hover lines are coalesced: at most one waits per page, the newest wins, so
-sweeping the pointer over the AIM costs one redraw, not one per cell.
+sweeping the pointer over the AIM costs one redraw, not one per cell. The
+same script reports the 3-D canvas's size in CSS pixels ("15 canvas
+1600x1000") at load and whenever it changes, for framing and labels
+(``_camera.page_canvas``).
 
 The highlight is a translucent cyan hull around each link (the selection's
 amber hull, in another colour: ``SceneView.hull``) and a cyan sphere at each
@@ -74,6 +77,8 @@ SELECTED_CSS = "rgba(255,190,0,0.35)"
 PINNED_CSS = "rgba(0,185,235,0.28)"
 
 _LINE = re.compile(r"\d{1,12} (over|out|click)((?: [a-z]+:[A-Za-z0-9_.:-]{1,64}){0,%d})" % MAX_TOKENS)
+_CANVAS = re.compile(r"\d{1,12} canvas ([1-9]\d{0,4})x([1-9]\d{0,4})")
+"""The page's 3-D canvas in CSS pixels (its script reports it at load and on each change: _camera.page_canvas)."""
 _TOKEN = re.compile(r"(link|joint|axis|select|ui):([A-Za-z0-9_.:-]{1,64})")
 _LABEL = re.compile(r"[LJ]\d{1,6}")
 _UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
@@ -229,6 +234,18 @@ BRIDGE_JS = r"""
     var k = tokens(e.target).join(" ");
     if (k && k.indexOf("ui:") !== 0) send("click " + k);
   }, true);
+  // The canvas's size in CSS pixels (viser's camera message gives its drawing buffer: times the device
+  // pixel ratio, which viser lowers while frames are slow), at load and whenever it changes.
+  var size = "";
+  function canvas() {
+    var m = w.__viserMutable, c = m && m.canvas;
+    if (!c || !c.clientWidth || !c.clientHeight) return;
+    var s = Math.round(c.clientWidth) + "x" + Math.round(c.clientHeight);
+    if (s !== size && w.__designerLinkBus) { size = s; send("canvas " + s); }
+  }
+  w.addEventListener("resize", canvas);
+  w.setInterval(canvas, 500);
+  canvas();
 })();
 """
 
@@ -258,6 +275,12 @@ class LinkedViews:
 
         async def record(event) -> None:
             if event.client is None:
+                return
+            size = _CANVAS.fullmatch(str(bus.value))
+            if size is not None:
+                w, h = int(size.group(1)), int(size.group(2))
+                app.events.submit(PageEvent("action", cid, run=lambda: panel.canvas_reported(w, h),
+                                            acknowledge=False))
                 return
             parsed = parse_line(str(bus.value))
             if parsed is None:

@@ -94,6 +94,8 @@ class ClientPanel:
         self._epoch = app._epoch
         self._status: tuple | None = None  # (text, is a problem, design, environment) while it is true
         self._toasts: dict[str, Any] = {}  # "done" / "problem" -> the notification shown
+        self.canvas_css: tuple[int, int] | None = None  # the 3-D canvas in CSS px, as the page's script reports it
+        self._auto_framed: tuple | None = None  # (view, camera pose) of the last framing, while the camera is there
         with client.atomic():  # the page gets the panel whole, its callbacks in place
             self._build()
 
@@ -772,6 +774,36 @@ class ClientPanel:
         with self._lock:
             if self.sel.ports:
                 self._show_selection()
+
+    def frame(self, points, view: str | None = None):
+        """Frame ``points`` in this page's free view (``_camera.frame_client``, at the canvas size the page
+        reported); remembered, so that a canvas report arriving later frames them again."""
+        from ._camera import frame_client
+
+        pose = frame_client(self.client, points, view, self.canvas_css)
+        self._auto_framed = (points, view, pose) if pose is not None else (points, view, None)
+        return pose
+
+    def canvas_reported(self, width: int, height: int) -> None:
+        """The page's script says its canvas's CSS size (at load and when it changes): a framing made
+        before (at the drawing buffer's size, or none yet) is made again if the camera is still where it
+        put it; the labels are sorted out again for the new size."""
+        if self.canvas_css == (width, height):
+            return
+        self.canvas_css = (width, height)
+        last = self._auto_framed
+        if last is not None:
+            points, view, pose = last
+            cam = self.client.camera
+            try:
+                here = np.asarray(cam.position, float), np.asarray(cam.look_at, float)
+            except AssertionError:
+                here = None
+            still = pose is None or (here is not None and np.allclose(here[0], pose.position, atol=1e-4)
+                                     and np.allclose(here[1], pose.look_at, atol=1e-4))
+            if still:
+                self.frame(points, view)
+        self.relabel()
 
     def relabel(self) -> None:
         """The page's camera (or the pose) stopped moving: sort its labels out again."""
