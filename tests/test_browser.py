@@ -20,7 +20,7 @@ import tempfile
 import numpy as np
 import pytest
 
-from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
+from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS, light_page_url
 
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"no chromium at {CHROMIUM} (apt-get install chromium) for the real-browser test",
@@ -83,7 +83,7 @@ def test_page_shows_design_and_drives_an_edit(harness, browser_page):
     frames = ref.link_frames()  # (module, link) -> scene name (the scene mirrors the kinematic tree)
     links = sorted(frames.values())
     assert len(links) == 8
-    page.goto(harness.url)
+    page.goto(light_page_url(harness.url))
 
     # The client connects and the scene arrives: the design's link frames are
     # three.js objects in the browser's scene, and so are the batched link
@@ -212,7 +212,7 @@ def test_tool_drag_and_workspace_in_the_browser(harness, browser_page):
     page = browser_page
     ref = harness.page()
     frames = ref.link_frames()
-    page.goto(harness.url)
+    page.goto(light_page_url(harness.url))
     page.wait_for_function(
         "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
         arg=sorted(frames.values()), timeout=SLOW)

@@ -19,7 +19,7 @@ import tempfile
 
 import pytest
 
-from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
+from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS, light_page_url
 
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"no chromium at {CHROMIUM}", allow_module_level=True)
@@ -47,7 +47,7 @@ def opened():
         ctx.set_default_timeout(SLOW)
         made.append((h, pw, ctx, user_data))
         page = ctx.new_page()
-        page.goto(h.url)
+        page.goto(light_page_url(h.url))
         page.wait_for_function("() => window.__viserMutable && window.__viserMutable.nodeRefFromName['/design']",
                                timeout=SLOW)
         page.get_by_role("button", name="Attach").wait_for(state="visible", timeout=SLOW)
@@ -184,4 +184,4 @@ def test_doc_references_open_the_doc_in_a_new_tab(opened):
     doc.wait_for_load_state()
     assert doc.url.endswith("/docs/metrics.md")
     assert "# Graph-complexity metrics" in doc.locator("body").inner_text()
-    assert page.url.rstrip("/") == h.url.rstrip("/")  # the designer stays open where it was
+    assert page.url == light_page_url(h.url.rstrip("/") + "/")  # the designer stays open where it was

@@ -11,7 +11,7 @@ import tempfile
 
 import pytest
 
-from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
+from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS, light_page_url
 
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"no chromium at {CHROMIUM}", allow_module_level=True)
@@ -43,7 +43,7 @@ def test_plan_in_the_browser_draws_the_chart_and_the_figure():
                                                     headless=True, viewport={"width": 1600, "height": 1000})
         ctx.set_default_timeout(SLOW)
         page = ctx.new_page()
-        page.goto(h.url)
+        page.goto(light_page_url(h.url))
         page.wait_for_function("() => window.__viserMutable && window.__viserMutable.nodeRefFromName['/design']",
                                timeout=SLOW)
         page.get_by_role("tab", name="Pose").click()

@@ -12,7 +12,7 @@ import tempfile
 
 import pytest
 
-from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
+from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS, light_page_url
 
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"no chromium at {CHROMIUM} (apt-get install chromium) for the real-browser test",
@@ -41,7 +41,7 @@ def open_page():
         made.append((pw, ctx, user_data))
         ctx.set_default_timeout(SLOW)
         page = ctx.new_page()
-        page.goto(h.url)
+        page.goto(light_page_url(h.url))
         page.get_by_role("tab", name="Files").wait_for(state="visible", timeout=SLOW)
         page.locator(".designer-status").first.wait_for(state="visible", timeout=SLOW)
         return h, page

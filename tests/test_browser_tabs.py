@@ -14,7 +14,7 @@ import tempfile
 
 import pytest
 
-from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
+from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS, light_page_url
 
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"no chromium at {CHROMIUM}", allow_module_level=True)
@@ -39,7 +39,7 @@ def open_page():
         ctx.set_default_timeout(SLOW)
         made.append((h, pw, ctx, user_data))
         page = ctx.new_page()
-        page.goto(h.url)
+        page.goto(light_page_url(h.url))
         page.wait_for_function("() => window.__viserMutable && window.__viserMutable.nodeRefFromName['/design']",
                                timeout=SLOW)
         return h, page

@@ -15,7 +15,7 @@ import tempfile
 import numpy as np
 import pytest
 
-from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
+from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS, light_page_url
 
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"no chromium at {CHROMIUM} (apt-get install chromium) for the real-browser test",
@@ -65,7 +65,7 @@ def _open_page(harness, ctx, width: int, height: int):
     page = ctx.pages[0] if ctx.pages else ctx.new_page()
     page.set_viewport_size({"width": width, "height": height})
     ref = harness.page()
-    page.goto(harness.url)
+    page.goto(light_page_url(harness.url))
     page.wait_for_function(
         "(names) => window.__viserMutable && names.every(n => window.__viserMutable.nodeRefFromName[n])",
         arg=ref.link_nodes(), timeout=SLOW)

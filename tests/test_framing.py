@@ -19,7 +19,7 @@ import pytest
 
 from designer.app import AccessPolicy
 from designer.testing import DesignerHarness
-from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS
+from designer.testing._browser import CHROMIUM, CHROMIUM_ARGS, light_page_url
 
 from .test_security import raw_request
 from .waiting import wait_until
@@ -107,7 +107,7 @@ def test_a_page_of_another_origin_cannot_frame_the_designer_and_its_own_page_wor
                     console.clear()
                     own = ctx.new_page()
                     own.on("console", lambda m: console.append(m.text))
-                    own.goto(h.url)
+                    own.goto(light_page_url(h.url))
                     ref = h.page()
                     links = ref.link_nodes()
                     own.wait_for_function("(names) => window.__viserMutable && "
