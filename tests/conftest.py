@@ -50,6 +50,9 @@ def pytest_collection_modifyitems(config, items):
         base = f"{file}::{name.split('[', 1)[0]}"
         if file.startswith("test_browser") or file in SLOW_FILES or base in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
+    # The longest first (the install tests, then the other slow ones; a stable sort, the same on every
+    # xdist worker): started last, a 100 s test kept one worker busy while the other had finished.
+    items.sort(key=lambda it: 0 if it.get_closest_marker("install") else 1 if it.get_closest_marker("slow") else 2)
 
 
 @pytest.fixture
