@@ -168,6 +168,16 @@ def spare_cores() -> float:
     return cpu_count() - max(load, 1.0)
 
 
+# Dask's background work in every process of the local cluster, cut to what the search needs (measured on
+# reach_three with 2 workers: the scheduler and this process each spent about 0.3 s of CPU while the workers
+# evaluated 1657 candidates in 2 tasks, some 20 % of the work itself). The workers' statistical profiler
+# samples the running thread every 10 ms (taking the GIL from the evaluation); the event-loop health tick
+# runs every 20 ms in each process; the system monitor every 0.5 s, reading disk counters too.
+_QUIET = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
+          "distributed.admin.tick.cycle": "5s", "distributed.admin.system-monitor.interval": "2s",
+          "distributed.admin.system-monitor.disk": False}
+
+
 class _Cluster:
     """A Dask client on a local cluster (started and stopped here) or a running scheduler.
 
@@ -206,7 +216,7 @@ class _Cluster:
 
             security = Security.temporary()
             with dask.config.set({"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": [],
-                                  "distributed.admin.system-monitor.gil.enabled": False}):
+                                  "distributed.admin.system-monitor.gil.enabled": False, **_QUIET}):
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             protocol="tls://", security=security, dashboard_address="127.0.0.1:0",
                                             scheduler_kwargs={"dashboard": False}, silence_logs=logging.CRITICAL,
@@ -341,6 +351,7 @@ def _wire(candidate: dict) -> dict:
 # (spare_cores). Below it, starting worker processes (about 2 s of two cores) costs more than it saves.
 LOCAL_LIMIT_S = 6.0
 BATCH_S = 0.25  # aim of one batch's evaluation time on a worker
+TAIL_SPLIT = 3  # a batch is at most 1/TAIL_SPLIT of what is left per worker (the last ones end together)
 PILOT = 4  # candidates evaluated here before the cost per candidate is trusted
 
 
@@ -433,7 +444,7 @@ class _Evaluator:
                 per = int(BATCH_S / self.cost)
             else:  # nothing measured yet: small batches until something is
                 per = 2
-            per = max(1, min(per, 1000, -(-left // (cluster.n_workers * 3))))
+            per = max(1, min(per, 1000, -(-left // (cluster.n_workers * TAIL_SPLIT))))
             batch = [_wire(c) for c in pending[pos:pos + per]]
             pos += len(batch)
             t_sent = time.perf_counter()
