@@ -352,6 +352,7 @@ def _wire(candidate: dict) -> dict:
 LOCAL_LIMIT_S = 6.0
 BATCH_S = 0.25  # aim of one batch's evaluation time on a worker
 TAIL_SPLIT = 3  # a batch is at most 1/TAIL_SPLIT of what is left per worker (the last ones end together)
+SPARE_EVERY_S = 0.5  # how often a search in this process asks whether a core is spare
 PILOT = 4  # candidates evaluated here before the cost per candidate is trusted
 
 
@@ -374,11 +375,21 @@ class _Evaluator:
         self.cluster_workers = 0  # worker processes that evaluated (0: none, all here)
         self._n = 0
         self._t = 0.0
+        self._spare_next = 0.0  # when spare_cores may be asked again
 
     def _measure(self, n: int, seconds: float) -> None:
         self._n += n
         self._t += seconds
         self.cost = self._t / self._n
+
+    def _core_spare(self) -> bool:
+        """spare_cores() >= 1, asked at most every SPARE_EVERY_S: it reads the cgroup's files (measured: asked
+        after every candidate, it cost 1.4 of the 10 s of a profiled reach_three search on a busy machine)."""
+        now = time.monotonic()
+        if now < self._spare_next:
+            return False
+        self._spare_next = now + SPARE_EVERY_S
+        return spare_cores() >= 1.0
 
     def _start(self, warm: dict | None) -> None:
         if self.starter is None:
@@ -414,8 +425,8 @@ class _Evaluator:
             write(rec)
             i += 1
             self.left -= 1
-            if (self.starter is None and self._n >= PILOT and not self.local_only and spare_cores() >= 1.0
-                    and self.cost * self.left > LOCAL_LIMIT_S):
+            if (self.starter is None and self._n >= PILOT and not self.local_only
+                    and self.cost * self.left > LOCAL_LIMIT_S and self._core_spare()):
                 self._start(pending[i] if i < len(pending) else pending[0])
             if self.should_stop is not None and self.should_stop():
                 raise SearchStopped

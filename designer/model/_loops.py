@@ -98,7 +98,20 @@ def connector_transform(design: Design, ci: int, from_module: str, near: PortRef
         near = c.a if c.a.module == from_module else c.b
     far = c.b if near == c.a else c.a
     tn, tf = design.type_of(near.module), design.type_of(far.module)
-    return _se3.docking_transform(tn.port(near.port).matrix, tf.port(far.port).matrix, c.twist)
+    key = (id(tn), near.port, id(tf), far.port, c.twist)
+    hit = _DOCKED.get(key)
+    if hit is None or hit[0] is not tn or hit[1] is not tf:
+        if len(_DOCKED) >= 4096:
+            _DOCKED.clear()
+        hit = _DOCKED[key] = (tn, tf, _se3.docking_transform(tn.port(near.port).matrix, tf.port(far.port).matrix,
+                                                             c.twist))
+    return hit[2].copy()
+
+
+# T_A_B of a docking, by (type A, port, type B, port, twist): a pure function of the (immutable) types, the same
+# for every design that docks them so (compile_design asks it once per connection of every candidate of a
+# search). The types are kept with it, so an id is not reused while its entry is here.
+_DOCKED: dict[tuple, tuple] = {}
 
 
 def compile_design(design: Design) -> KinematicModel:
