@@ -88,3 +88,21 @@ class _Forgetful(dict):
 
     def __setitem__(self, key, value):
         pass
+
+
+def test_a_batch_comes_back_as_one_pickle_of_its_records_and_the_workers_cpu_seconds():
+    from designer.explore._evaluate import evaluate, evaluate_batch, unpack_batch
+    from designer.explore._search import _wire
+
+    task = parse_task(SMALL, "t")
+    cat = task_catalog(task, "t")
+    cands = candidates(task, cat)[30:37]
+    td = task.model_dump(mode="json")
+    packed = evaluate_batch([_wire(c) for c in cands], {"task": td, "catalog": cat})
+    assert isinstance(packed, bytes)
+    records, seconds = unpack_batch(packed)
+    assert seconds > 0.0
+    want = [evaluate(c, td, catalog=cat) for c in cands]
+    for w in want:
+        del w["design"]
+    assert records == want

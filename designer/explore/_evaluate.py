@@ -32,6 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import pickle
 from typing import Any, Callable
 
 import numpy as np
@@ -361,16 +362,29 @@ class Stopped(Exception):
     """Raised by ``evaluate`` when its ``should_stop()`` says so."""
 
 
-def evaluate_batch(candidates: list[dict], data: dict) -> list[dict]:
+def evaluate_batch(candidates: list[dict], data: dict) -> bytes:
     """What a Dask task runs: candidates (hash, modules, types, conns: no design document either way),
-    one record each, without the design document (the driver has it: ``with_design`` puts it back).
-    ``data`` is ``{"task": task_data, "catalog": Catalog}``, sent to each worker once."""
+    one record each, without the design document (the driver has it: ``with_design`` puts it back),
+    and the CPU seconds they took here, as one pickle (``unpack_batch`` reads it). ``data`` is
+    ``{"task": task_data, "catalog": Catalog}``, sent to each worker once.
+
+    One pickle, not the list: Dask serializes a list element by element (a header and frames each). The
+    seconds are this thread's CPU time, so the driver sizes the next batches from what the work costs, not
+    from a wall time that includes the wait in the queue and a busy machine."""
+    import time
+
+    t0 = time.thread_time()
     out = []
     for c in candidates:
         rec = evaluate(c, data["task"], catalog=data["catalog"])
         del rec["design"]
         out.append(rec)
-    return out
+    return pickle.dumps((out, time.thread_time() - t0), protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def unpack_batch(packed: bytes) -> tuple[list[dict], float]:
+    """The records of an ``evaluate_batch`` result, and the CPU seconds the worker spent on them."""
+    return pickle.loads(packed)
 
 
 def with_design(record: dict, candidate: dict) -> dict:

@@ -40,7 +40,7 @@ from ..formats import design_document, dumps, load, parse_design_document
 from ..model import DesignerError
 from ..model._files import OutputFolder, open_append, open_regular
 from ._enumerate import enumerate_robots
-from ._evaluate import evaluate_batch, rank_key, task_key
+from ._evaluate import evaluate_batch, rank_key, task_key, unpack_batch
 from ._task import TaskDocument, task_catalog
 
 
@@ -175,7 +175,7 @@ def spare_cores() -> float:
 # runs every 20 ms in each process; the system monitor every 0.5 s, reading disk counters too.
 _QUIET = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
           "distributed.admin.tick.cycle": "5s", "distributed.admin.system-monitor.interval": "2s",
-          "distributed.admin.system-monitor.disk": False}
+          "distributed.admin.system-monitor.disk": False, "distributed.scheduler.work-stealing": False}
 
 
 class _Cluster:
@@ -351,6 +351,7 @@ def _wire(candidate: dict) -> dict:
 # (spare_cores). Below it, starting worker processes (about 2 s of two cores) costs more than it saves.
 LOCAL_LIMIT_S = 6.0
 BATCH_S = 0.25  # aim of one batch's evaluation time on a worker
+MIN_BATCH_S = 0.05  # the smallest batch, in work: the tail's batches shrink to it, not to one candidate
 TAIL_SPLIT = 3  # a batch is at most 1/TAIL_SPLIT of what is left per worker (the last ones end together)
 SPARE_EVERY_S = 0.5  # how often a search in this process asks whether a core is spare
 PILOT = 4  # candidates evaluated here before the cost per candidate is trusted
@@ -455,7 +456,10 @@ class _Evaluator:
                 per = int(BATCH_S / self.cost)
             else:  # nothing measured yet: small batches until something is
                 per = 2
-            per = max(1, min(per, 1000, -(-left // (cluster.n_workers * TAIL_SPLIT))))
+            tail = -(-left // (cluster.n_workers * TAIL_SPLIT))
+            if self.cost > 0:  # but not below MIN_BATCH_S of work: each batch costs the driver and a worker too
+                tail = max(tail, int(MIN_BATCH_S / self.cost))
+            per = max(1, min(per, 1000, tail))
             batch = [_wire(c) for c in pending[pos:pos + per]]
             pos += len(batch)
             t_sent = time.perf_counter()
@@ -475,10 +479,8 @@ class _Evaluator:
                         raise SearchStopped from None
                     continue
                 flying -= 1
-                recs = fut.result()
-                # Wall time from sending to the answer, per candidate, divided by the workers busy meanwhile:
-                # an upper bound of the cost on one worker that the next batches are sized from.
-                self._measure(n, (time.perf_counter() - t_sent) / max(1, min(flying + 1, cluster.n_workers)))
+                recs, seconds = unpack_batch(fut.result())
+                self._measure(n, seconds)  # the worker's CPU time: what the next batches are sized from
                 for rec in recs:
                     write(with_design(rec, by_hash[rec["hash"]]))
                     self.left -= 1
