@@ -46,6 +46,11 @@ def bench_enumerate(max_n: int) -> list[dict]:
     return rows
 
 
+def _cpu_seconds(dask_worker=None) -> float:
+    t = os.times()
+    return t.user + t.system
+
+
 def bench_search(workers_list=(1, 2)) -> list[dict]:
     """Candidates per second of reach_three (every candidate evaluated): in this process, then on a local
     cluster of 1 and 2 workers (warmed up first; the clock runs from the first batch sent to the last record,
@@ -65,12 +70,12 @@ def bench_search(workers_list=(1, 2)) -> list[dict]:
     task_data = task.model_dump(mode="json")
     rows = []
     evaluate(cands[-1], task_data)  # compiled kernels loaded
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for c in cands:
         evaluate(c, task_data)
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     rows.append({"workers": "none (in this process, no Dask)", "candidates": len(cands), "seconds": round(dt, 2),
-                 "candidates_per_s": round(len(cands) / dt, 1)})
+                 "candidates_per_s": round(len(cands) / dt, 1), "cpu_ms_per_candidate": round(1e3 * cpu / len(cands), 3)})
     print(json.dumps(rows[-1]), flush=True)
     payload = {"task": task_data, "catalog": cat}
     for n in workers_list:
@@ -84,13 +89,19 @@ def bench_search(workers_list=(1, 2)) -> list[dict]:
             ev.cluster = cluster
             ev.cost = dt / len(cands)  # the cost measured in this process sizes the first batches
             out = []
+            w0, d0 = cluster.client.run(_cpu_seconds), time.process_time()
             t0 = time.perf_counter()
             ev.run(cands, out.append)
             dtn = time.perf_counter() - t0
+            w1, d1 = cluster.client.run(_cpu_seconds), time.process_time()
         finally:
             cluster.close()
+        # CPU, which a busy machine inflates far less than wall time: the workers' processes, and this one
+        # (the client and, on a local cluster, the scheduler).
         rows.append({"workers": n, "candidates": len(out), "seconds": round(dtn, 2),
-                     "candidates_per_s": round(len(out) / dtn, 1)})
+                     "candidates_per_s": round(len(out) / dtn, 1),
+                     "worker_cpu_ms_per_candidate": round(1e3 * sum(w1[k] - w0[k] for k in w0) / len(out), 3),
+                     "driver_cpu_ms_per_candidate": round(1e3 * (d1 - d0) / len(out), 3)})
         print(json.dumps(rows[-1]), flush=True)
     if len(rows) == 3:
         print(json.dumps({"speedup_2_workers_over_1": round(rows[2]["candidates_per_s"] / rows[1]["candidates_per_s"], 2),
