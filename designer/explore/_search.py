@@ -462,9 +462,8 @@ class _Evaluator:
             per = max(1, min(per, 1000, tail))
             batch = [_wire(c) for c in pending[pos:pos + per]]
             pos += len(batch)
-            t_sent = time.perf_counter()
             f = client.submit(evaluate_batch, batch, data, pure=False)
-            f.add_done_callback(lambda fut, n=len(batch), t=t_sent: done.put((fut, n, t)))
+            f.add_done_callback(lambda fut, n=len(batch): done.put((fut, n)))
             futures.append(f)
             flying += 1
 
@@ -473,7 +472,7 @@ class _Evaluator:
                 submit()
             while flying:
                 try:
-                    fut, n, t_sent = done.get(timeout=0.1)
+                    fut, n = done.get(timeout=0.1)
                 except queue.Empty:
                     if self.should_stop is not None and self.should_stop():
                         raise SearchStopped from None
