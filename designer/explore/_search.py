@@ -40,7 +40,7 @@ from ..formats import design_document, dumps, load, parse_design_document
 from ..model import DesignerError
 from ..model._files import OutputFolder, open_append, open_regular
 from ._enumerate import enumerate_robots
-from ._evaluate import evaluate_batch, rank_key, task_key
+from ._evaluate import evaluate_batch, rank_key, task_key, unpack_batch
 from ._task import TaskDocument, task_catalog
 
 
@@ -168,6 +168,16 @@ def spare_cores() -> float:
     return cpu_count() - max(load, 1.0)
 
 
+# Dask's background work in every process of the local cluster, cut to what the search needs (measured on
+# reach_three with 2 workers: the scheduler and this process each spent about 0.3 s of CPU while the workers
+# evaluated 1657 candidates in 2 tasks, some 20 % of the work itself). The workers' statistical profiler
+# samples the running thread every 10 ms (taking the GIL from the evaluation); the event-loop health tick
+# runs every 20 ms in each process; the system monitor every 0.5 s, reading disk counters too.
+_QUIET = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
+          "distributed.admin.tick.cycle": "5s", "distributed.admin.system-monitor.interval": "2s",
+          "distributed.admin.system-monitor.disk": False, "distributed.scheduler.work-stealing": False}
+
+
 class _Cluster:
     """A Dask client on a local cluster (started and stopped here) or a running scheduler.
 
@@ -206,7 +216,7 @@ class _Cluster:
 
             security = Security.temporary()
             with dask.config.set({"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": [],
-                                  "distributed.admin.system-monitor.gil.enabled": False}):
+                                  "distributed.admin.system-monitor.gil.enabled": False, **_QUIET}):
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                             protocol="tls://", security=security, dashboard_address="127.0.0.1:0",
                                             scheduler_kwargs={"dashboard": False}, silence_logs=logging.CRITICAL,
@@ -341,6 +351,9 @@ def _wire(candidate: dict) -> dict:
 # (spare_cores). Below it, starting worker processes (about 2 s of two cores) costs more than it saves.
 LOCAL_LIMIT_S = 6.0
 BATCH_S = 0.25  # aim of one batch's evaluation time on a worker
+MIN_BATCH_S = 0.05  # the smallest batch, in work: the tail's batches shrink to it, not to one candidate
+TAIL_SPLIT = 3  # a batch is at most 1/TAIL_SPLIT of what is left per worker (the last ones end together)
+SPARE_EVERY_S = 0.5  # how often a search in this process asks whether a core is spare
 PILOT = 4  # candidates evaluated here before the cost per candidate is trusted
 
 
@@ -363,11 +376,21 @@ class _Evaluator:
         self.cluster_workers = 0  # worker processes that evaluated (0: none, all here)
         self._n = 0
         self._t = 0.0
+        self._spare_next = 0.0  # when spare_cores may be asked again
 
     def _measure(self, n: int, seconds: float) -> None:
         self._n += n
         self._t += seconds
         self.cost = self._t / self._n
+
+    def _core_spare(self) -> bool:
+        """spare_cores() >= 1, asked at most every SPARE_EVERY_S: it reads the cgroup's files (measured: asked
+        after every candidate, it cost 1.4 of the 10 s of a profiled reach_three search on a busy machine)."""
+        now = time.monotonic()
+        if now < self._spare_next:
+            return False
+        self._spare_next = now + SPARE_EVERY_S
+        return spare_cores() >= 1.0
 
     def _start(self, warm: dict | None) -> None:
         if self.starter is None:
@@ -403,8 +426,8 @@ class _Evaluator:
             write(rec)
             i += 1
             self.left -= 1
-            if (self.starter is None and self._n >= PILOT and not self.local_only and spare_cores() >= 1.0
-                    and self.cost * self.left > LOCAL_LIMIT_S):
+            if (self.starter is None and self._n >= PILOT and not self.local_only
+                    and self.cost * self.left > LOCAL_LIMIT_S and self._core_spare()):
                 self._start(pending[i] if i < len(pending) else pending[0])
             if self.should_stop is not None and self.should_stop():
                 raise SearchStopped
@@ -433,12 +456,14 @@ class _Evaluator:
                 per = int(BATCH_S / self.cost)
             else:  # nothing measured yet: small batches until something is
                 per = 2
-            per = max(1, min(per, 1000, -(-left // (cluster.n_workers * 3))))
+            tail = -(-left // (cluster.n_workers * TAIL_SPLIT))
+            if self.cost > 0:  # but not below MIN_BATCH_S of work: each batch costs the driver and a worker too
+                tail = max(tail, int(MIN_BATCH_S / self.cost))
+            per = max(1, min(per, 1000, tail))
             batch = [_wire(c) for c in pending[pos:pos + per]]
             pos += len(batch)
-            t_sent = time.perf_counter()
             f = client.submit(evaluate_batch, batch, data, pure=False)
-            f.add_done_callback(lambda fut, n=len(batch), t=t_sent: done.put((fut, n, t)))
+            f.add_done_callback(lambda fut, n=len(batch): done.put((fut, n)))
             futures.append(f)
             flying += 1
 
@@ -447,16 +472,14 @@ class _Evaluator:
                 submit()
             while flying:
                 try:
-                    fut, n, t_sent = done.get(timeout=0.1)
+                    fut, n = done.get(timeout=0.1)
                 except queue.Empty:
                     if self.should_stop is not None and self.should_stop():
                         raise SearchStopped from None
                     continue
                 flying -= 1
-                recs = fut.result()
-                # Wall time from sending to the answer, per candidate, divided by the workers busy meanwhile:
-                # an upper bound of the cost on one worker that the next batches are sized from.
-                self._measure(n, (time.perf_counter() - t_sent) / max(1, min(flying + 1, cluster.n_workers)))
+                recs, seconds = unpack_batch(fut.result())
+                self._measure(n, seconds)  # the worker's CPU time: what the next batches are sized from
                 for rec in recs:
                     write(with_design(rec, by_hash[rec["hash"]]))
                     self.left -= 1
