@@ -326,15 +326,19 @@ class DesignerApp:
         panel = self._panels.get(ev.client_id)
         if panel is None:  # the browser has gone (or its panel is not built yet)
             return
-        if "port_click" in ev.extra:
-            panel.on_port_click(*ev.extra["port_click"])
-        elif "module_click" in ev.extra:
-            panel.on_module_click(ev.extra["module_click"], ev.extra.get("ray"))
-        elif "scene_click" in ev.extra:  # on empty space: the selection is cleared
-            if not self.scene.ray_hits(self.session.design, self.session.poses(), *ev.extra["scene_click"]):
-                panel.select(None)
-        elif ev.run is not None:
-            ev.run() if ev.kind == "drag" else panel.run(ev.run)
+        # One atomic block for the whole action: outside one, viser wakes its event loop for every message
+        # (a write to its self-pipe, about 0.5 ms each), and an attach's selection marks on a 256-module
+        # design alone were some 70 messages: 25 ms before the page saw anything (bench/bench_web.py).
+        with self.server.atomic(), panel.client.atomic():
+            if "port_click" in ev.extra:
+                panel.on_port_click(*ev.extra["port_click"])
+            elif "module_click" in ev.extra:
+                panel.on_module_click(ev.extra["module_click"], ev.extra.get("ray"))
+            elif "scene_click" in ev.extra:  # on empty space: the selection is cleared
+                if not self.scene.ray_hits(self.session.design, self.session.poses(), *ev.extra["scene_click"]):
+                    panel.select(None)
+            elif ev.run is not None:
+                ev.run() if ev.kind == "drag" else panel.run(ev.run)
 
     def _apply_sliders(self, run: list[PageEvent]) -> None:
         """Apply a run of slider moves as one edit: the newest value of each

@@ -382,11 +382,13 @@ class LinkedViews:
         self._nodes = []
         self._drawn = ()
 
-    def after_selection_marks(self) -> None:
+    def after_selection_marks(self, anchors_removed: bool = True) -> None:
         """The panel redrew its selection marks, removing this page's scene
-        anchors with them (and so this highlight): draw it again."""
-        self._nodes = []
-        self._drawn = ()
+        anchors with them if ``anchors_removed`` (and so this highlight): draw
+        it again then (else only if what it shows changed, an unpin say); mark the selection in the panel."""
+        if anchors_removed:
+            self._nodes = []
+            self._drawn = ()
         self.redraw()
         self.show_marks()
 

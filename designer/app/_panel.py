@@ -96,6 +96,7 @@ class ClientPanel:
         self._toasts: dict[str, Any] = {}  # "done" / "problem" -> the notification shown
         self.canvas_css: tuple[int, int] | None = None  # the 3-D canvas in CSS px, as the page's script reports it
         self._auto_framed: tuple | None = None  # (view, camera pose) of the last framing, while the camera is there
+        self._anchors_at = -1  # SceneView.removals when this page's scene anchors were last removed
         with client.atomic():  # the page gets the panel whole, its callbacks in place
             self._build()
 
@@ -597,11 +598,16 @@ class ClientPanel:
         self._sel_nodes = []
         scene, cs = self.app.scene, self.client.scene
         # viser 1.1.1 gave this page's marks virtual anchors for their link frames
-        # (/design, /design/m1:base, ...): removed with them, or a removed link's
-        # frame would stay on this page as an empty anchor.
-        anchor = getattr(cs, "_handle_from_node_name", {}).get("/design")
-        if anchor is not None:
-            anchor.remove()
+        # (/design, /design/m1:base, ...): a removed link's frame would stay on this
+        # page as an empty anchor, so they are removed once a link frame has gone.
+        # Only then: made again, a mark's anchors are one message per level of the
+        # tree above it, most of a selection's cost on a large design (bench_web).
+        anchors_removed = scene.removals != self._anchors_at
+        if anchors_removed:
+            anchor = getattr(cs, "_handle_from_node_name", {}).get("/design")
+            if anchor is not None:
+                anchor.remove()
+            self._anchors_at = scene.removals
         for p in self.sel.ports:  # under the port's link frame, so it follows the link at its live pose
             t = d.type_of(p.module)
             frame = scene.link_frame(p.module, t.port(p.port).link)
@@ -622,7 +628,7 @@ class ClientPanel:
         named = list(dict.fromkeys(([self.sel.module] if self.sel.module else []) + [p.module for p in self.sel.ports]))
         self._sel_nodes += self.labels.make(d, named, self.sel.ports)  # names and port numbers, none over another
         self.ghost.update()
-        self.linking.after_selection_marks()  # drawn again (the anchors went) and marked in the panel
+        self.linking.after_selection_marks(anchors_removed)  # drawn again if the anchors went; marked in the panel
 
     # ------------------------------------------------------------ refresh
     def refresh(self, *, structure: bool, only_axes: set[str] | None = None) -> None:

@@ -172,6 +172,7 @@ class SceneView:
         self._grid = server.scene.add_grid(GRID, width=2.0, height=2.0, cell_size=0.05, visible=False)
         self._grid_z: float | None = None
         self._sp_cache: tuple | None = None  # (model, its scene_parents)
+        self.removals = 0  # link frames removed so far
 
     # --------------------------------------------------------- structure
     def _scene_parents(self, model) -> np.ndarray:
@@ -340,6 +341,7 @@ class SceneView:
             h.remove()
 
     def _remove_link(self, key: LinkRef) -> None:
+        self.removals += 1  # pages drop their scene anchors of removed frames (ClientPanel._show_selection)
         nodes = self._links.pop(key)
         nodes.hidden.clear()
         nodes.extras.clear()
