@@ -640,14 +640,14 @@ class ClientPanel:
             self.undo_btn.disabled = not s.can_undo()
             self.redo_btn.disabled = not s.can_redo()
             if structure:
-                aim = s.aim()
-                if len(aim.link_labels) == 0:
+                lay = d.layout  # its sizes: the matrix itself is built only to be shown (or downloaded)
+                n_links, n_joints = len(lay.links), len(lay.joints)
+                if n_links == 0:
                     show(self.aim_md, Md("*empty design*"))
-                elif len(aim.link_labels) <= AIM_TABLE_MAX_LINKS:
-                    show(self.aim_md, Md(f"**AIM** ({len(aim.link_labels)} links x {len(aim.joint_labels)} joints)\n\n")
-                         + aim_markdown(aim))
+                elif n_links <= AIM_TABLE_MAX_LINKS:
+                    show(self.aim_md, Md(f"**AIM** ({n_links} links x {n_joints} joints)\n\n") + aim_markdown(s.aim()))
                 else:
-                    show(self.aim_md, Md(f"**AIM**: {len(aim.link_labels)} x {len(aim.joint_labels)}, too large to show "
+                    show(self.aim_md, Md(f"**AIM**: {n_links} x {n_joints}, too large to show "
                                          "as a table here; download it as AIM JSON from the Files tab."))
                 views = self.app.derived_views(d)
                 if views is not None:

@@ -78,26 +78,31 @@ class _Cancelled(Exception):
 def end_effectors(design) -> list[LinkRef]:
     """The design's end-effector links, as the metrics list them (leaf links
     other than a root link, plus tool links), in label order; without the
-    metrics' cost (no graph, no pattern search: this runs on the edit path)."""
+    metrics' cost (no graph, no pattern search: this runs on the edit path).
+    Kept on the (immutable) design: every page asks after each edit."""
+    cached = design.__dict__.get("_end_effectors")
+    if cached is not None:
+        return list(cached)
     if not design.modules:
         return []
     model = model_of(design)
     n = model.n_links
-    deg = np.zeros(n, dtype=int)
-    for i, p in enumerate(model.parent):
-        if p >= 0:
-            deg[i] += 1
-            deg[p] += 1
+    parent = np.asarray(model.parent)
+    has = parent >= 0
+    deg = np.bincount(np.flatnonzero(has), minlength=n) + np.bincount(parent[has], minlength=n)
     for c in model.chords:
         deg[c.link_a] += 1
         deg[c.link_b] += 1
     roots = {model.index[LinkRef(r, 0)] for r, _ in design.roots}
+    types = {m.id: design.catalog[m.type] for m in design.modules}
     out = []
     for i, ref in enumerate(model.links):
-        tool = design.type_of(ref.module).links[ref.index].end_effector
-        if (deg[i] <= 1 and i not in roots) or tool:
+        if (deg[i] <= 1 and i not in roots) or types[ref.module].links[ref.index].end_effector:
             out.append(ref)
-    return sorted(out, key=lambda r: int(design.layout.link_labels[r][1:]))
+    labels = design.layout.link_labels
+    out.sort(key=lambda r: int(labels[r][1:]))
+    design.__dict__["_end_effectors"] = tuple(out)
+    return out
 
 
 def tool_label(design, ref: LinkRef) -> str:

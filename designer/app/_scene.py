@@ -186,40 +186,46 @@ class SceneView:
         model = model_of(design)
         scene = self.server.scene
         names: dict[LinkRef, str] = {}
-        sp = self._scene_parents(model)
-        for i, l in enumerate(model.links):  # topological order: a parent is named before its children
-            spec = design.type_of(l.module).links[l.index]
-            p = int(sp[i])
-            base = ROOT if p < 0 else names[model.links[p]]
-            names[l] = f"{base}/{link_key(l.module, spec.name)}"
+        sp = self._scene_parents(model).tolist()
+        cat = design.catalog
+        type_of = {m.id: cat[m.type] for m in design.modules}  # one look-up per module, not per link and loop
+        links = model.links
+        for i, l in enumerate(links):  # topological order: a parent is named before its children
+            p = sp[i]
+            base = ROOT if p < 0 else names[links[p]]
+            names[l] = f"{base}/{link_key(l.module, type_of[l.module].links[l.index].name)}"
         self._drop_stale_loads(model, names)  # the rest stay; the Physics view that follows updates their bands
         # Links gone, re-parented, or whose module changed type: removed (deepest first,
         # so a parent's removal never takes a child we still hold a handle to).
-        for l in sorted(self._links, key=lambda r: -self._links[r].name.count("/")):
-            if l not in self._links:
-                continue
-            gone = not design.has_module(l.module) or design.module(l.module).type != self._types.get(l.module)
-            if gone or names.get(l) != self._links[l].name:
+        mods = {m.id: m.type for m in design.modules}
+        stale = [l for l, nodes in self._links.items()
+                 if mods.get(l.module) is None or mods[l.module] != self._types.get(l.module)
+                 or names.get(l) != nodes.name]
+        for l in sorted(stale, key=lambda r: -self._links[r].name.count("/")):
+            if l in self._links:  # not already removed with its parent
                 self._remove_link(l)
-        self._types = {m.id: m.type for m in design.modules}
-        free = {m.id: set(design.free_ports(m.id)) for m in design.modules}
+        self._types = mods
+        used_ports: dict[str, set[int]] = {}
         used_links: dict[str, set[str]] = {}
         for c in design.connections:
             for end in (c.a, c.b):
-                used_links.setdefault(end.module, set()).add(design.type_of(end.module).port(end.port).link)
+                used_ports.setdefault(end.module, set()).add(end.port)
+                used_links.setdefault(end.module, set()).add(type_of[end.module].port(end.port).link)
+        free = {m: set(t.port_numbers) - used_ports.get(m, set()) for m, t in type_of.items()}
         roots = {r for r, _ in design.roots}
         sigs = {m.id: (m.type, frozenset(free[m.id]), m.id in roots, frozenset(used_links.get(m.id, ())))
                 for m in design.modules}
-        for i, l in enumerate(model.links):
-            spec = design.type_of(l.module).links[l.index]
+        old_sig = self._module_sig
+        for l in links:
             nodes = self._links.get(l)
-            if nodes is not None and self._module_sig.get(l.module) == sigs[l.module]:
+            if nodes is not None and old_sig.get(l.module) == sigs[l.module]:
                 continue  # its ports, root and end marks are as they were
+            t = type_of[l.module]
+            spec = t.links[l.index]
             if nodes is None:
                 frame = scene.add_frame(names[l], show_axes=False)
                 nodes = _LinkNodes(names[l], frame)
                 self._links[l] = nodes  # names and port numbers are each page's own (_ghost.PageLabels)
-            t = design.type_of(l.module)
             is_leaf_end = len(t.links) >= 2 and l.index == len(t.links) - 1 and spec.name not in used_links.get(l.module, ())
             self._sync_extras(design, l, spec, nodes, free[l.module], is_root=(l.index == 0 and l.module in roots),
                               is_end=spec.end_effector or is_leaf_end)
