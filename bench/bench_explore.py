@@ -11,6 +11,12 @@ modules, every one evaluated) in this process, then on a local cluster of 1, the
 each worker first evaluates a few candidates (numba's compiled kernels load once per process), then the
 clock runs from the first submission to the last result. Aim (issue 19): 2 workers at least 1.8 times one
 process. Last, `designer search` on the example, end to end, twice (aim: 5 s or less on an idle machine).
+
+    python bench/bench_explore.py --page          # the page's search (aim: first ranked result 2 s, all 10 s)
+
+``--page`` runs the same task through the Explorer the page's Explore tab drives (the search placed as
+the page places it), and times the first ranked result, the first result reaching every target and the
+whole task, from Start.
 """
 
 from __future__ import annotations
@@ -127,14 +133,49 @@ def bench_search(workers_list=(1, 2)) -> list[dict]:
     return rows
 
 
+def bench_page(runs: int = 2) -> list[dict]:
+    from designer.app._explorer import Explorer
+
+    rows = []
+    for run in range(1, runs + 1):
+        ex = Explorer(builtin_catalog, ROOT / "examples" / "tasks")
+        try:
+            ex.load_example_task("reach_three")
+            t0 = time.perf_counter()
+            first = first_all = None
+            ex.start()
+            while True:
+                st = ex.state()
+                now = time.perf_counter() - t0
+                if first is None and st.results:
+                    first = now
+                if first_all is None and st.reaching:
+                    first_all = now
+                if not st.running and st.phase == "done":
+                    break
+                time.sleep(0.005)
+            rows.append({"page search": "reach_three", "run": run, "first_ranked_s": round(first or -1, 2),
+                         "first_reaching_every_target_s": round(first_all or -1, 2),
+                         "whole_task_s": round(time.perf_counter() - t0, 2), "evaluated": st.evaluated,
+                         "reach_every_target": st.reaching, "message": st.message,
+                         "load_average": [round(x, 2) for x in os.getloadavg()]})
+            print(json.dumps(rows[-1]), flush=True)
+        finally:
+            ex.close()
+    return rows
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--enumerate", action="store_true")
     ap.add_argument("--search", action="store_true")
+    ap.add_argument("--page", action="store_true")
     ap.add_argument("--max-n", type=int, default=4)
     a = ap.parse_args()
-    both = not (a.enumerate or a.search)
+    both = not (a.enumerate or a.search or a.page)
     if a.enumerate or both:
         bench_enumerate(a.max_n)
     if a.search or both:
         bench_search()
+    if a.page or both:
+        bench_page()
