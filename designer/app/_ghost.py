@@ -37,6 +37,7 @@ import viser.transforms as vtf
 
 from ..model import Design, EditError, LinkRef, PortRef, model_of
 from ..physics import CollisionError, attach_checked
+from ._camera import page_canvas
 from ._events import PageEvent
 from ._markup import Md, add_markdown, esc, show
 
@@ -500,8 +501,6 @@ def declutter(specs: list, camera, *, width: float, height: float) -> list:
 def page_camera(client, css=None):
     """(position, look_at, up, fov) and the canvas (width, height) in CSS pixels this page last reported
     (``_camera.page_canvas``; ``css``: its script's report), or None."""
-    from ._camera import page_canvas
-
     cam = client.camera
     size = page_canvas(client, css)
     try:
@@ -630,7 +629,6 @@ class DesignPreview:
         _remove_all(self._nodes)
         self._nodes = []
         self.shown = None
-
 
 
 def _remove_all(handles) -> None:

@@ -21,7 +21,7 @@ import numpy as np
 import viser
 
 from ..model import Design, DesignerError, EditError, PortRef, new_design_environment
-from ._camera import ViewControls
+from ._camera import ViewControls, frame_client
 from ._environment_tab import EnvironmentTab
 from ._events import PageEvent
 from ._explore_tab import ExploreTab
@@ -95,7 +95,7 @@ class ClientPanel:
         self._status: tuple | None = None  # (text, is a problem, design, environment) while it is true
         self._toasts: dict[str, Any] = {}  # "done" / "problem" -> the notification shown
         self.canvas_css: tuple[int, int] | None = None  # the 3-D canvas in CSS px, as the page's script reports it
-        self._auto_framed: tuple | None = None  # (view, camera pose) of the last framing, while the camera is there
+        self._auto_framed: tuple | None = None  # (points, view, camera pose or None) of the last framing
         self._anchors_at = -1  # SceneView.removals when this page's scene anchors were last removed
         with client.atomic():  # the page gets the panel whole, its callbacks in place
             self._build()
@@ -784,10 +784,8 @@ class ClientPanel:
     def frame(self, points, view: str | None = None):
         """Frame ``points`` in this page's free view (``_camera.frame_client``, at the canvas size the page
         reported); remembered, so that a canvas report arriving later frames them again."""
-        from ._camera import frame_client
-
         pose = frame_client(self.client, points, view, self.canvas_css)
-        self._auto_framed = (points, view, pose) if pose is not None else (points, view, None)
+        self._auto_framed = (points, view, pose)
         return pose
 
     def canvas_reported(self, width: int, height: int) -> None:

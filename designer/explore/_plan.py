@@ -277,7 +277,11 @@ def _ranked_mappings(A: _Side, B: _Side, groups: _Groups, budget: int, cap: int,
     exact[0] = exact[0] and ok
     seen = set()
     top = max((len(m.kept) for m in best), default=0)
-    for floor in range(top, 0, -1):
+    for m in best:  # what the bound search found first: usually one of these can be ordered
+        if len(m.kept) == top:
+            seen.add(_key(m.phi))
+            yield m
+    for floor in range(top, 0, -1):  # then all of each number of kept connectors
         level, ok = _mappings(A, B, groups, budget, floor, cap)
         exact[0] = exact[0] and ok
         for m in level:
@@ -288,7 +292,9 @@ def _ranked_mappings(A: _Side, B: _Side, groups: _Groups, budget: int, cap: int,
                 seen.add(key)
                 yield m
     # Keeping nothing but the root: take A down to its root, build B on it (always orderable).
-    yield _Mapping({A.root: (B.root, next(g for g in groups(A.types[A.root]) if g.is_identity))}, [])
+    root_only = _Mapping({A.root: (B.root, next(g for g in groups(A.types[A.root]) if g.is_identity))}, [])
+    if _key(root_only.phi) not in seen:
+        yield root_only
 
 
 def _orderable(A: _Side, ops: list["_Op"], types: dict[str, str], limit: int = MAX_ORDER_NODES) -> bool | None:
