@@ -109,7 +109,7 @@ class _Saver:
                 self._latest = None
                 self._writing = True
             try:
-                self._session._autosave.write(dumps(design_document(design, title=title)))
+                self._session._autosave.write(dumps(design_document(design, title=title), compact=True))
             except OSError as e:
                 s = self._session
                 s._warn(f"autosave to {s.autosave_path} failed: {e.strerror or e}; the design is kept in memory")

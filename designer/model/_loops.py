@@ -38,6 +38,28 @@ def _connector_link(design: Design, ref: PortRef) -> LinkRef:
     return LinkRef(ref.module, t.link_index(t.port(ref.port).link))
 
 
+def _type_tables(t) -> tuple[tuple[tuple[int, int], ...], tuple[int, ...], dict[int, int]]:
+    """A module type's numbers that compiling asks per module: each joint's
+    (parent, child) link indices and the offset of its first axis in the
+    module's axes, and each port's link index. A pure function of the
+    (immutable) type, kept with the type as _DOCKED keeps its entries."""
+    hit = _TYPE_TABLES.get(id(t))
+    if hit is None or hit[0] is not t:
+        joint_links = tuple((t.link_index(j.parent), t.link_index(j.child)) for j in t.joints)
+        bases, k = [], 0
+        for j in t.joints:
+            bases.append(k)
+            k += len(j.axes)
+        port_link = {p.number: t.link_index(p.link) for p in t.ports}
+        if len(_TYPE_TABLES) >= 1024:
+            _TYPE_TABLES.clear()
+        hit = _TYPE_TABLES[id(t)] = (t, (joint_links, tuple(bases), port_link))
+    return hit[1]
+
+
+_TYPE_TABLES: dict[int, tuple] = {}
+
+
 def _link_tree(design: Design):
     """Spanning forest over links, and the loop-closing connections (chords).
 
@@ -45,28 +67,42 @@ def _link_tree(design: Design):
     connections closes a *rigid loop* (its cycle holds only rigid links, in
     whatever order the connections were made). Then the tree proper:
     internal joints first, then the other connections in design order; one
-    that joins links already joined closes a loop through joints."""
+    that joins links already joined closes a loop through joints.
+
+    Links are numbered as ``design.layout.links`` lists them (modules in
+    design order, each module's links in type order)."""
     cat = design.catalog
     links = design.layout.links
-    pos = {l: i for i, l in enumerate(links)}
-    conn_ends = [(pos[_connector_link(design, c.a)], pos[_connector_link(design, c.b)])
-                 for c in design.connections]
+    first: dict[str, int] = {}  # module id -> the position of its link 0
+    tables = []
+    k = 0
+    for m in design.modules:
+        t = cat[m.type]
+        first[m.id] = k
+        tb = _type_tables(t)
+        tables.append(tb)
+        k += len(t.links)
+    assert k == len(links)
+    by_id = {m.id: tb for m, tb in zip(design.modules, tables)}
+
+    def end(ref: PortRef) -> int:
+        return first[ref.module] + by_id[ref.module][2][ref.port]
+
+    conn_ends = [(end(c.a), end(c.b)) for c in design.connections]
     rigid_uf = UnionFind(len(links))
     rigid = {ci for ci, (u, v) in enumerate(conn_ends) if not rigid_uf.union(u, v)}
     edges = []  # (u, v, kind, data)
-    for m in design.modules:
-        t = cat[m.type]
-        for ji, j in enumerate(t.joints):
-            u = pos[LinkRef(m.id, t.link_index(j.parent))]
-            v = pos[LinkRef(m.id, t.link_index(j.child))]
-            edges.append((u, v, "internal", (m.id, ji)))
+    for m, tb in zip(design.modules, tables):
+        f = first[m.id]
+        for ji, (pa, ch) in enumerate(tb[0]):
+            edges.append((f + pa, f + ch, "internal", (m.id, ji)))
     edges += [(u, v, "connector", ci) for ci, (u, v) in enumerate(conn_ends) if ci not in rigid]
     uf = UnionFind(len(links))
     tree, chords = [], []
     for e in edges:
         (tree if uf.union(e[0], e[1]) else chords).append(e)
     chords += [(u, v, "connector", ci) for ci, (u, v) in enumerate(conn_ends) if ci in rigid]
-    return links, pos, tree, chords, rigid
+    return links, first, tree, chords, rigid, conn_ends
 
 
 def rigid_path_transform(design: Design, a: LinkRef, b: LinkRef, skip: int | None = None) -> np.ndarray | None:
@@ -115,7 +151,7 @@ _DOCKED: dict[tuple, tuple] = {}
 
 
 def compile_design(design: Design) -> KinematicModel:
-    links, pos, tree, chord_edges, rigid_chords = _link_tree(design)
+    links, first, tree, chord_edges, rigid_chords, conn_ends = _link_tree(design)
     n = len(links)
     adj: list[list[tuple[int, str, object, bool]]] = [[] for _ in range(n)]
     for u, v, kind, data in tree:
@@ -123,99 +159,97 @@ def compile_design(design: Design) -> KinematicModel:
         adj[v].append((u, kind, data, False))
     axis_start = {m: s.start for m, s in design.layout.axis_slices.items()}
 
+    # Rows by link position (layout order), filled as the walk reaches each
+    # link, then put in walk order: a link's row holds the edge into it.
+    eye = np.eye(4)
+    pre = np.broadcast_to(eye, (n, 4, 4)).copy()
+    post = pre.copy()
+    scr = np.zeros((n, K_MAX, 6))
+    qix = np.full((n, K_MAX), -1, dtype=int)
+    via = np.full(n, -1, dtype=int)
     order: list[int] = []
-    parent_of: dict[int, int] = {}
-    pre = {}
-    post = {}
-    scr = {}
-    qix = {}
+    parent_of = [-2] * n  # -2: not reached yet; -1: a root
     # The axes of the tree edge into each link and its depth: a chord's axes
     # are those on the tree path between its ends (walked up to their common
     # ancestor, once per chord; a set per link would cost the depth each).
-    edge_axes: dict[int, tuple[int, ...]] = {}
-    depth: dict[int, int] = {}
-    via: dict[int, int] = {}
+    edge_axes: list[tuple[int, ...]] = [()] * n
+    depth = [0] * n
     root_pose = design.root_poses
     for root_mod, _ in design.roots:
-        start = pos[LinkRef(root_mod, 0)]
+        start = first[root_mod]
         order.append(start)
         parent_of[start] = -1
         pre[start] = root_pose[root_mod]
-        post[start] = np.eye(4)
-        scr[start] = np.zeros((K_MAX, 6))
-        qix[start] = -np.ones(K_MAX, dtype=int)
-        edge_axes[start] = ()
-        depth[start] = 0
         queue = deque([start])
         while queue:
             u = queue.popleft()
             for v, kind, data, forward in adj[u]:
-                if v in parent_of:
+                if parent_of[v] != -2:
                     continue
                 parent_of[v] = u
-                S = np.zeros((K_MAX, 6))
-                qi = -np.ones(K_MAX, dtype=int)
                 if kind == "internal":
                     mod, ji = data
                     t = design.type_of(mod)
                     j = t.joints[ji]
-                    base = axis_start[mod] + sum(len(jj.axes) for jj in t.joints[:ji])
+                    base = axis_start[mod] + _type_tables(t)[1][ji]
                     k = len(j.axes)
-                    idx = np.arange(base, base + k)
+                    idx = range(base, base + k)
                     if forward:
-                        S[:k] = j.twists
-                        qi[:k] = idx
-                        pre[v], post[v] = np.eye(4), j.home_matrix
+                        scr[v, :k] = j.twists
+                        qix[v, :k] = idx
+                        post[v] = j.home_matrix
                     else:
-                        S[:k] = -j.twists[::-1]
-                        qi[:k] = idx[::-1]
-                        pre[v], post[v] = _se3.inv(j.home_matrix), np.eye(4)
-                    edge_axes[v] = tuple(idx.tolist())
+                        scr[v, :k] = -j.twists[::-1]
+                        qix[v, :k] = idx[::-1]
+                        pre[v] = _se3.inv(j.home_matrix)
+                    edge_axes[v] = tuple(idx)
                 else:
                     c = design.connections[data]
-                    near = c.a if _connector_link(design, c.a) == links[u] else c.b
-                    pre[v], post[v] = connector_transform(design, data, near.module, near), np.eye(4)
-                    edge_axes[v] = ()
+                    near = c.a if conn_ends[data][0] == u else c.b
+                    pre[v] = connector_transform(design, data, near.module, near)
                     via[v] = data
-                scr[v], qix[v] = S, qi
                 depth[v] = depth[u] + 1
                 order.append(v)
                 queue.append(v)
     if len(order) != n:
-        missing = [design.layout.link_labels[links[i]] for i in range(n) if i not in parent_of]
+        missing = [design.layout.link_labels[links[i]] for i in range(n) if parent_of[i] == -2]
         raise EditError(f"links {', '.join(missing)} belong to no molecule with a root")
-    new_index = {old: k for k, old in enumerate(order)}
+    new_index = [0] * n
+    for k, old in enumerate(order):
+        new_index[old] = k
     link_list = tuple(links[i] for i in order)
-    labels = tuple(design.layout.link_labels[l] for l in link_list)
+    link_labels = design.layout.link_labels
+    labels = tuple(link_labels[l] for l in link_list)
     chords = []
     for u, v, kind, data in chord_edges:
         if kind == "internal":
             raise EditError("an internal joint closes a loop; the module type's links are not a tree")
         c = design.connections[data]
         T_A_B = connector_transform(design, data, c.a.module, c.a)
-        assert links[u] == _connector_link(design, c.a)
+        assert u == conn_ends[data][0]
         rigid = data in rigid_chords
         axes = () if rigid else _path_axes(u, v, parent_of, depth, edge_axes)  # the axes on the path between them
         chords.append(Chord(data, new_index[u], new_index[v], T_A_B, rigid=rigid, axes=axes))
+    ix = np.array(order, dtype=int)
     return KinematicModel(
         links=link_list,
         labels=labels,
         parent=np.array([new_index[parent_of[i]] if parent_of[i] >= 0 else -1 for i in order], dtype=int),
-        pre=np.stack([pre[i] for i in order]) if n else np.zeros((0, 4, 4)),
-        screws=np.stack([scr[i] for i in order]) if n else np.zeros((0, K_MAX, 6)),
-        qidx=np.stack([qix[i] for i in order]) if n else np.zeros((0, K_MAX), dtype=int),
-        post=np.stack([post[i] for i in order]) if n else np.zeros((0, 4, 4)),
+        pre=pre[ix],
+        screws=scr[ix],
+        qidx=qix[ix],
+        post=post[ix],
         chords=tuple(chords),
         n_axes=design.n_axes,
         axis_names=design.layout.axis_names,
         limits=design.axis_limits(),
         index={l: k for k, l in enumerate(link_list)},
-        via=np.array([via.get(i, -1) for i in order], dtype=int),
+        via=via[ix],
     )
 
 
-def _path_axes(u: int, v: int, parent_of: dict[int, int], depth: dict[int, int],
-               edge_axes: dict[int, tuple[int, ...]]) -> tuple[int, ...]:
+def _path_axes(u: int, v: int, parent_of: list[int], depth: list[int],
+               edge_axes: list[tuple[int, ...]]) -> tuple[int, ...]:
     """The axes on the tree path between links ``u`` and ``v`` (sorted): those
     of the edges from each up to their common ancestor (or to their roots,
     if they hang from different roots)."""
