@@ -74,3 +74,36 @@ def test_tree_invariants(d):
     assert m["diameter"] <= m["links"] - 1 and 1 <= m["longest_chain"] <= m["links"]
     g = kinematic_graph(d)
     assert nx.is_tree(nx.Graph(g))
+
+
+def _counts_agree(d):
+    from designer.graph import graph_counts
+
+    m = metrics(d, pattern_budget=0)
+    assert graph_counts(d) == {k: m[k] for k in ("modules", "links", "joints", "loops", "molecules")}
+
+
+def test_graph_counts_are_the_metrics_counts_on_the_examples():
+    """designer validate counts without building the graph: the same numbers as metrics."""
+    from pathlib import Path
+
+    from designer.formats import load
+
+    files = sorted((Path(__file__).resolve().parent.parent / "examples").glob("*.json"))
+    assert len(files) >= 5
+    for f in files:
+        _counts_agree(load(f))
+    _counts_agree(Design())
+
+
+@settings(max_examples=60, deadline=None)
+@given(tree_designs(max_modules=8, max_molecules=3))
+def test_graph_counts_are_the_metrics_counts_on_random_colonies(d):
+    _counts_agree(d)
+    free = [(m.id, p) for m in d.modules for p in d.free_ports(m.id)]
+    for a, b in zip(free[::2], free[1::2]):  # close what loops the geometry allows
+        try:
+            d = d.connect(a, b)
+        except Exception:  # noqa: BLE001 - a loop that does not close is the editor's refusal, not this test's
+            continue
+    _counts_agree(d)

@@ -97,8 +97,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        from ._common import say_if_compiling
+        from ._common import interpret_if_one_shot, say_if_compiling
 
+        if argv is None:  # this process is the command (not a caller's library call): it may choose how
+            interpret_if_one_shot(args)  # its kernels run, before anything has loaded them
         say_if_compiling(args.command)
         return args.fn(args)
     except DesignerError as e:

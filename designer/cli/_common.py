@@ -123,9 +123,28 @@ def kernels_cold() -> bool:
         return False
 
 
+# Commands that evaluate a few poses: numba's import and cache load (half a second) would be most of
+# their time, so they run the kernels' source as plain Python (designer/kinematics/_kernel_mode.py).
+ONE_SHOT_COMMANDS = frozenset({"fk", "check"})
+
+
+def interpret_if_one_shot(args) -> bool:
+    """Run the kernels as plain Python when ``args`` is a one-shot command (``check --random`` is
+    not: it may draw hundreds of poses) and this process has not loaded the compiled ones."""
+    if args.command not in ONE_SHOT_COMMANDS or getattr(args, "random", False) \
+            or "designer.kinematics._kernels" in sys.modules:
+        return False
+    from ..kinematics._kernel_mode import interpret_kernels
+
+    interpret_kernels()
+    return True
+
+
 def say_if_compiling(command: str, stream=None) -> bool:
     """Print ``compiling kernels, once`` to stderr when ``command`` is about to compile them."""
-    if command not in KERNEL_COMMANDS or not kernels_cold():
+    from ..kinematics._kernel_mode import interpreted
+
+    if command not in KERNEL_COMMANDS or interpreted() or not kernels_cold():
         return False
     print("compiling kernels, once (numba; later runs reuse them) ...", file=stream or sys.stderr, flush=True)
     return True

@@ -66,7 +66,8 @@ def cmd_metrics(a) -> int:
 
 
 def cmd_validate(a) -> int:
-    from ..graph import metrics
+    from ..graph import graph_counts
+    from ..model import model_of
 
     d = _load(a.file, a.catalog)
     try:  # the page would refuse a design whose meshes it cannot read
@@ -75,7 +76,8 @@ def cmd_validate(a) -> int:
         library.check_environment(d.environment)
     except DesignerError as e:
         raise DesignerError(f"{a.file}: {e}") from None
-    m = metrics(d, pattern_budget=0)
+    model_of(d)  # it compiles: every link hangs from a root (the page compiles it to show it)
+    m = graph_counts(d)
     print(f"{a.file}: valid design: {m['modules']} modules, {m['links']} links, {m['joints']} joints, "
           f"{m['loops']} loop(s), {m['molecules']} molecule(s)")
     return 0

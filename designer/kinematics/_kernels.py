@@ -5,7 +5,9 @@ This module is the one implementation of forward kinematics: ``walk``, which
 after checking shapes. It is imported on first use (``designer.core`` itself
 does not import numba), and the kernel is compiled on its first call:
 ``cache=True`` stores the machine code, so later processes load it instead
-of compiling (bench/README.md gives the costs).
+of compiling (bench/README.md gives the costs). A one-shot command
+(``designer fk``, ``designer check``) runs this same source uncompiled,
+without importing numba (``designer.kinematics._kernel_mode``).
 
 The program the kernel runs is built once per compiled model
 (``KinematicModel._program``). Link ``i`` (topological order, parent before
@@ -35,11 +37,17 @@ import tempfile
 import warnings
 from pathlib import Path
 
-import numba
 import numpy as np
-from numba.core import config as _numba_config
 
-__all__ = ["CACHE_DIR", "sincos", "walk"]
+from ._kernel_mode import interpreted
+
+# designer.kinematics._kernel_mode: a one-shot command runs this source as plain Python, without numba.
+INTERPRETED = interpreted()
+if not INTERPRETED:
+    import numba
+    from numba.core import config as _numba_config
+
+__all__ = ["CACHE_DIR", "INTERPRETED", "sincos", "walk"]
 
 
 def _writable(folder: Path) -> bool:
@@ -68,7 +76,7 @@ def choose_cache_dir(here: Path, env=os.environ, writable=_writable) -> str | No
 
 
 CACHE_DIR = choose_cache_dir(Path(__file__).resolve().parent)
-if CACHE_DIR == "":
+if CACHE_DIR == "" and not INTERPRETED:
     warnings.warn("modular-designer: no writable folder for numba's cache (package folder, ~/.cache, temp dir); "
                   "the FK kernels are compiled anew in this process. Set NUMBA_CACHE_DIR to keep them.",
                   RuntimeWarning, stacklevel=2)
@@ -82,6 +90,8 @@ def _njit(fn=None, **kw):
     the setting is changed for the declaration only."""
     if fn is None:
         return lambda f: _njit(f, **kw)
+    if INTERPRETED:
+        return fn
     kw = {**_OPTIONS, **kw}
     if CACHE_DIR == "":
         return numba.njit(cache=False, **kw)(fn)
