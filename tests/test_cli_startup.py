@@ -155,3 +155,27 @@ def test_a_cold_numba_cache_is_announced_once(tmp_path):
     aim = subprocess.run([sys.executable, "-m", "designer", "aim", "examples/fig3b_ring.json"], cwd=ROOT,
                          env={**env, "NUMBA_CACHE_DIR": str(tmp_path / "empty")}, capture_output=True, text=True)
     assert aim.returncode == 0 and "compiling" not in aim.stderr  # aim runs no kernel
+
+
+SIZE_PROBE = """
+import json, sys
+from designer.kinematics._kernel_mode import interpret_kernels
+interpret_kernels(up_to_links=int(sys.argv[1]))
+from designer.formats import load
+from designer.model import model_of
+m = model_of(load("examples/fig4_six_chain.json"))
+m.fk([0.0] * m.n_axes)
+import designer.kinematics._kernels as k
+print(json.dumps({"links": m.n_links, "interpreted": k.INTERPRETED, "numba": "numba" in sys.modules}))
+"""
+
+
+@pytest.mark.parametrize("up_to, interpreted", [(1000, True), (3, False)])
+def test_a_one_shot_command_compiles_the_kernels_for_a_large_design(up_to, interpreted):
+    """The choice waits for the first model's size: uncompiled up to the bound, compiled above it."""
+    r = subprocess.run([sys.executable, "-c", SIZE_PROBE, str(up_to)], cwd=ROOT, text=True, capture_output=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=300)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["links"] > 3
+    assert got["interpreted"] is interpreted and got["numba"] is not interpreted

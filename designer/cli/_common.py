@@ -124,8 +124,12 @@ def kernels_cold() -> bool:
 
 
 # Commands that evaluate a few poses: numba's import and cache load (half a second) would be most of
-# their time, so they run the kernels' source as plain Python (designer/kinematics/_kernel_mode.py).
+# their time, so they run the kernels' source as plain Python (designer/kinematics/_kernel_mode.py) on
+# designs of up to ONE_SHOT_LINKS links. Measured with designer check: 2x faster at 8 links (0.59 against
+# 1.24 s), a little faster at 3,000 (a chain of 1,500 modules: 2.2 against 2.4 s), slower at 8,192 (3.4
+# against 2.9 s).
 ONE_SHOT_COMMANDS = frozenset({"fk", "check"})
+ONE_SHOT_LINKS = 4000
 
 
 def interpret_if_one_shot(args) -> bool:
@@ -136,15 +140,24 @@ def interpret_if_one_shot(args) -> bool:
         return False
     from ..kinematics._kernel_mode import interpret_kernels
 
-    interpret_kernels()
+    interpret_kernels(up_to_links=ONE_SHOT_LINKS)
     return True
 
 
 def say_if_compiling(command: str, stream=None) -> bool:
     """Print ``compiling kernels, once`` to stderr when ``command`` is about to compile them."""
-    from ..kinematics._kernel_mode import interpreted
+    from ..kinematics import _kernel_mode
 
-    if command not in KERNEL_COMMANDS or interpreted() or not kernels_cold():
+    if command not in KERNEL_COMMANDS or _kernel_mode.interpreted():
+        return False
+    if _kernel_mode.pending():  # said, if need be, once the design's size has chosen compiled kernels
+        _kernel_mode.when_compiled(lambda: _say_if_cold(stream))
+        return False
+    return _say_if_cold(stream)
+
+
+def _say_if_cold(stream=None) -> bool:
+    if not kernels_cold():
         return False
     print("compiling kernels, once (numba; later runs reuse them) ...", file=stream or sys.stderr, flush=True)
     return True

@@ -101,7 +101,7 @@ def space_jacobian(model, q: np.ndarray, link: int, poses: np.ndarray | None = N
     path = model._axis_path(link)
     J = np.zeros((B, 6, model.n_axes))
     if path.size:
-        _kernels().walk(kernel_array(q.reshape(B, model.n_axes)), path, False, *prog,
+        _kernels(model.n_links).walk(kernel_array(q.reshape(B, model.n_axes)), path, False, *prog,
                         kernel_array(poses.reshape((B,) + shape[-3:])), J)
     return J.reshape(batch + (6, model.n_axes))
 

@@ -35,12 +35,17 @@ K_MAX = 3  # most axes any internal joint has (spherical)
 _KERNELS = None
 
 
-def _kernels():
+def _kernels(n_links: int | None = None):
     """designer.kinematics._kernels, imported on first use (it imports numba,
     a tenth of a second, and numba's first call sets up its compiler, a
-    third: ``designer --version`` and the commands without FK need not pay)."""
+    third: ``designer --version`` and the commands without FK need not pay).
+    ``n_links``: the size of the model about to run, for a one-shot command
+    that runs small designs uncompiled (designer.kinematics._kernel_mode)."""
     global _KERNELS
     if _KERNELS is None:
+        from . import _kernel_mode
+
+        _kernel_mode.decide(n_links)
         from . import _kernels as kernels
 
         _KERNELS = kernels
@@ -186,7 +191,7 @@ class KinematicModel:
         B = math.prod(batch)
         Q = kernel_array(q.reshape(B, self.n_axes))
         out = np.empty((B, self.n_links, 4, 4))
-        _kernels().walk(Q, self._every_link, True, *self._program, out, np.empty((B, 6, 0)))
+        _kernels(self.n_links).walk(Q, self._every_link, True, *self._program, out, np.empty((B, 6, 0)))
         return out.reshape(batch + (self.n_links, 4, 4))
 
     @cached_property

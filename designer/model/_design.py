@@ -114,6 +114,7 @@ class Design:
         for c in self.connections:
             adj[c.a.module].append(c.b.module)
             adj[c.b.module].append(c.a.module)
+        order = {mm.id: i for i, mm in enumerate(self.modules)}  # once: per molecule it cost n^2 (4096 alone: 1.5 s)
         for m in self.modules:
             if m.id in seen:
                 continue
@@ -126,7 +127,6 @@ class Design:
                     if y not in seen:
                         seen.add(y)
                         stack.append(y)
-            order = {mm.id: i for i, mm in enumerate(self.modules)}
             out.append(sorted(comp, key=order.__getitem__))
         return out
 

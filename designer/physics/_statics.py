@@ -135,7 +135,7 @@ def _world_screws(model, Q: np.ndarray, poses: np.ndarray, links: np.ndarray) ->
     B = Q.shape[0]
     S = np.zeros((B, 6, model.n_axes))
     if links.size and B:
-        _kernels().walk(np.ascontiguousarray(Q), links, False, *model._program, np.ascontiguousarray(poses), S)
+        _kernels(model.n_links).walk(np.ascontiguousarray(Q), links, False, *model._program, np.ascontiguousarray(poses), S)
     return S
 
 
