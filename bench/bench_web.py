@@ -68,14 +68,18 @@ def build_design(n: int, shape: str):
 
 # ----------------------------------------------------- version-agnostic
 def link_name(c, module: str, link: str) -> str | None:
-    """The scene name of a link frame, in either scene layout."""
+    """The scene name of a link frame, in either scene layout. One pass over
+    the mirror's names, unsorted (``scene_names`` sorts them: at 256
+    modules, a sort of 2,000 names on every frame the predicates below see
+    was a cost of this script's, not of the page's)."""
     old = f"/design/{module}/{link}"
     if c.has_scene_node(old):
         return old
-    want = f"{module}:{link}"
-    for n in c.scene_names("/design"):
-        if n.rsplit("/", 1)[-1] == want:
-            return n
+    want = "/" + f"{module}:{link}"
+    with c._cond:
+        for n in c._scene:
+            if n.endswith(want) and n.startswith("/design/"):
+                return n
     return None
 
 
@@ -219,9 +223,9 @@ def run_size(n: int, shape: str, moves: int, drag_s: float, edits: int) -> dict:
             new_id = d0.new_module_id()
             aim0, met0 = md(a, "**AIM**"), md(a, "| metric |")
 
-            def arrived(c):  # the scene and the AIM (the metrics may follow: measured apart)
-                return (link_name(c, new_id, "base") is not None and link_name(c, new_id, "end") is not None
-                        and md(c, "**AIM**") not in (aim0, None))
+            def arrived(c):  # the scene and the AIM (the metrics may follow: measured apart); the cheap test first
+                return (md(c, "**AIM**") not in (aim0, None) and link_name(c, new_id, "base") is not None
+                        and link_name(c, new_id, "end") is not None)
 
             def metrics_arrived(c):
                 return md(c, "| metric |") not in (met0, None)

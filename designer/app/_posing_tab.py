@@ -283,7 +283,11 @@ class PosingTab:
         if self._auto == key:
             return  # the same tool on the same chain (an edit elsewhere)
         self._auto = key
-        dof = tool_dof(model, link, d.q_vector())
+        # Each page's tab asks after an edit: computed once per design and tool (the ranks of 4 Jacobians).
+        dofs = d.__dict__.setdefault("_tool_dof", {})
+        dof = dofs.get(self.ref)
+        if dof is None:
+            dof = dofs[self.ref] = tool_dof(model, link, d.q_vector())
         po = dof < 6
         if self.position_cb.value != po:
             self.position_cb.value = po

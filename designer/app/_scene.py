@@ -237,13 +237,22 @@ class SceneView:
     def _sync_groups(self, design: Design, model) -> None:
         """One batched mesh per (mesh file, colour); re-sent only when its set of links changes."""
         want: dict[str, tuple[str, tuple[int, int, int], list[LinkRef]]] = {}
+        cat = design.catalog
+        type_of = {m.id: cat[m.type] for m in design.modules}
+        group_of: dict[int, tuple | None] = {}  # id(link spec) -> its group's (name, mesh, colour), once per spec
         for l in model.links:
-            spec = design.type_of(l.module).links[l.index]
-            if not spec.mesh:
+            spec = type_of[l.module].links[l.index]
+            hit = group_of.get(id(spec), False)
+            if hit is False:
+                if spec.mesh:
+                    color = tuple(int(c) for c in spec.color)
+                    hit = (group_name(spec.mesh, color), spec.mesh, color)
+                else:
+                    hit = None
+                group_of[id(spec)] = hit
+            if hit is None:
                 continue
-            color = tuple(int(c) for c in spec.color)
-            g = group_name(spec.mesh, color)
-            want.setdefault(g, (spec.mesh, color, []))[2].append(l)
+            want.setdefault(hit[0], (hit[1], hit[2], []))[2].append(l)
         for g in list(self._groups):
             if g not in want:
                 self._groups.pop(g).handle.remove()
