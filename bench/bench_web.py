@@ -31,6 +31,7 @@ Run from the repository root (loopback only)::
     python bench/bench_web.py                        # sizes 8, 64, 256
     python bench/bench_web.py --before 265a324       # before and after, one table
     python bench/bench_web.py --sizes 8,64 --moves 10
+    python bench/bench_web.py --before REV --rounds 3   # in turns, 3 times: on a noisy machine
 
 Prints tables; asserts nothing.
 """
@@ -259,6 +260,24 @@ def measure(sizes, shape, moves, drag_s, edits) -> list[dict]:
     return rows
 
 
+def merge_rounds(rounds: list[list[dict]]) -> list[dict]:
+    """One row per size from several rounds: the timed samples pooled, the
+    per-round figures (poses/s, bytes) by their median."""
+    out = []
+    for rows in zip(*rounds):
+        merged: dict = {}
+        for key, val in rows[0].items():
+            vals = [r[key] for r in rows]
+            if isinstance(val, list):
+                merged[key] = [x for v in vals for x in v]
+            elif isinstance(val, (int, float)) and key != "n":
+                merged[key] = statistics.median(vals)
+            else:
+                merged[key] = val
+        out.append(merged)
+    return out
+
+
 def summarise(r: dict) -> dict:
     return {
         "move": f"{ms(r['move_lat'])} ms ({ms(r['move_server'])})",
@@ -314,6 +333,8 @@ def main(argv=None) -> int:
     ap.add_argument("--drag", type=float, default=3.0, help="seconds of dragging")
     ap.add_argument("--edits", type=int, default=4)
     ap.add_argument("--before", metavar="REV", help="also run on this git revision and print both")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="measure before and after in turns this many times, samples pooled (for a noisy machine)")
     ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     import warnings
@@ -323,13 +344,16 @@ def main(argv=None) -> int:
     if a.json:
         print(json.dumps(measure(sizes, a.shape, a.moves, a.drag, a.edits)))
         return 0
-    results = {}
-    if a.before:
-        print(f"[before: {a.before}]", file=sys.stderr, flush=True)
-        results[f"before ({a.before})"] = run_before(a.before, a)
-    print("[after: this tree]", file=sys.stderr, flush=True)
-    results["after"] = measure(sizes, a.shape, a.moves, a.drag, a.edits)
-    print(f"{a.shape}s of N robmat modules; medians; page B observes what page A does\n")
+    results: dict[str, list[list[dict]]] = {}
+    for k in range(a.rounds):  # before and after in turns: a busy spell of the machine hits both alike
+        if a.before:
+            print(f"[before: {a.before}, round {k + 1}]", file=sys.stderr, flush=True)
+            results.setdefault(f"before ({a.before})", []).append(run_before(a.before, a))
+        print(f"[after: this tree, round {k + 1}]", file=sys.stderr, flush=True)
+        results.setdefault("after", []).append(measure(sizes, a.shape, a.moves, a.drag, a.edits))
+    results = {v: merge_rounds(rounds) for v, rounds in results.items()}
+    rounds = f"; {a.rounds} rounds, before and after in turns, every sample pooled" if a.rounds > 1 else ""
+    print(f"{a.shape}s of N robmat modules; medians{rounds}; page B observes what page A does\n")
     print(table(results))
     return 0
 
