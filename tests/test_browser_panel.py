@@ -89,6 +89,19 @@ def test_the_tabs_fit_two_rows_and_the_title_shows_once(open_page, size):
     assert page.get_by_text("Modular Designer", exact=True).count() == 1
 
 
+def test_a_metrics_name_explains_itself_on_hover(open_page):
+    """The browser keeps the title of a metric's name: its tooltip on hover (issue 17, item 9)."""
+    from designer.app._views import METRICS
+
+    _h, page = open_page(1600, 1000)
+    page.get_by_role("tab", name="Analysis").click()
+    page.get_by_role("tab", name="Metrics").click()
+    name, meaning = METRICS["mobility_gruebler"]
+    span = page.locator("span[title]", has_text=name).first
+    span.wait_for(state="visible")
+    assert span.get_attribute("title") == meaning
+
+
 def test_actions_look_different_and_a_status_message_moves_nothing(open_page):
     _h, page = open_page(1600, 1000)
 

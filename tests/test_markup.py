@@ -46,6 +46,10 @@ def _ours(tag: str, attrs) -> bool:
     """Markup of the designer's own that carries attributes (app/_linking.py):
     the linked views' labels (``<span data-link="L3">``) and doc links."""
     a = dict(attrs)
+    if tag == "span" and set(a) == {"title"}:  # a metric's name, its meaning on hover (our words, not a file's)
+        from designer.app._views import METRICS
+
+        return a["title"] in {meaning for _, meaning in METRICS.values()}
     if tag == "span" and a and set(a) <= {"data-link", "data-joint", "data-links"}:
         return all(re.fullmatch(r"(?:[LJ]\d+(?: [LJ]\d+)*)?", v or "") for v in a.values())
     if tag == "a":

@@ -6,6 +6,7 @@ shows (tab rows, overlapping labels) is in tests/test_browser_panel.py.
 
 from __future__ import annotations
 
+import html
 import json
 import re
 import xml.etree.ElementTree as ET
@@ -16,6 +17,7 @@ import pytest
 
 from designer._resources import EXAMPLES_DIR
 from designer.app._graph_svg import PANEL_WIDTH, graph_svg
+from designer.app._markup import shown_text
 from designer.app._views import METRICS, METRICS_HEAD
 from designer.examples import fig4_chain, fig5_platforms
 from designer.formats import load
@@ -50,6 +52,12 @@ def test_metrics_have_readable_names_and_a_legend_and_the_harness_reads_the_same
         for name, meaning in METRICS.values():
             if name in ("Robot hash", "Same robot as") or name in md.split("**What they mean**")[0]:
                 assert meaning.split(" ")[0] in legend
+        # Each name explains itself on hover: the row's name carries its meaning as a title.
+        titled = dict(re.findall(r'\| <span title="([^"]*)">([^<]*)</span> \|', md))
+        shown = {shown_text(name): html.unescape(t) for t, name in titled.items()}
+        for key in ("mobility_gruebler", "rigid_loops", "dof", "links"):
+            name, meaning = METRICS[key]
+            assert shown.get(name) == meaning, (name, sorted(shown))
 
 
 def test_the_aim_has_a_legend_and_its_non_zero_entries_stand_out():

@@ -4,9 +4,13 @@ the attach preview. What shows in a real browser is tests/test_browser_view.py."
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from designer.app._camera import PANEL_PX, fit_camera, project
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def _inside_free(page, points, width=640, height=480):
@@ -68,6 +72,18 @@ def test_opening_frames_edits_keep_the_camera_fit_and_views(harness):
         d = cam["position"] - cam["look_at"]
         assert np.dot(d / np.linalg.norm(d), np.asarray(axis) / np.linalg.norm(axis)) > 0.99, view
         assert _inside_free(page, np.array(list(page.link_positions().values())))[0], view
+
+
+def test_opening_an_uploaded_file_frames_it(harness):
+    """An uploaded design is an open like an example's: framed in the part of the view the panel leaves."""
+    page = harness.page()
+    page.client.set_camera(position=(0.3, 0.2, 0.2), look_at=(0.0, 0.0, 0.0))  # far too near for the arm
+    n = _camera_messages(page)
+    page.upload("my_arm.json", (ROOT / "examples" / "improv_arm.json").read_bytes())
+    assert len(harness.session.design.modules) == 8
+    assert _camera_messages(page) > n
+    ok, px = _inside_free(page, np.array(list(page.link_positions().values())))
+    assert ok, px
 
 
 def _port_world(harness, module, port):

@@ -261,6 +261,32 @@ def test_ctrl_c_at_any_moment_stops_the_search_with_one_line(tmp_path, when):
     assert len(out.read_text().splitlines()) == summary["evaluated"] < summary["candidates"]
 
 
+LOST_CTRL_C = """
+import gc, os, signal, sys
+from designer.cli._explore import _take_ctrl_c
+ev = _take_ctrl_c()
+def cb(phase, info):
+    if phase == "start":
+        gc.callbacks.remove(cb)
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10000):  # the handler runs here, inside the callback: Python drops what it raises
+            pass
+gc.callbacks.append(cb)
+gc.collect()
+print("seen" if ev.is_set() else "lost")
+"""
+
+
+def test_a_ctrl_c_that_lands_in_a_gc_callback_is_still_seen_and_prints_nothing():
+    """Python discards an exception raised in a garbage-collector callback (Dask's client has one): the
+    search failed a Ctrl-C test by finishing with exit 0 and an 'Exception ignored' traceback. The handler
+    also sets an event, which the search polls (should_stop), and the dropped exception is not printed."""
+    r = subprocess.run([sys.executable, "-c", LOST_CTRL_C], capture_output=True, text=True, timeout=120,
+                       cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0 and r.stdout.strip() == "seen", (r.stdout, r.stderr)
+    assert r.stderr == "", r.stderr
+
+
 @pytest.mark.parametrize("where", ["_Evaluator", "_ends_with_newline"])
 def test_ctrl_c_during_the_set_up_still_ends_in_an_interrupted_result(tmp_path, monkeypatch, where):
     """A Ctrl-C between reading the earlier results and the first evaluation (a window the suite hit once
@@ -285,12 +311,15 @@ def test_the_pages_stop_takes_effect_at_the_largest_ik_settings():
 
     ex = Explorer(builtin_catalog, None, workers=1)
     try:
+        # A target every arm's reach bound allows but none reaches (below the base): each of the 1,657
+        # candidates tries all 256 IK starts. (A target beyond the bound, as this test had, is pruned before
+        # any IK: the whole search took a second, and the Stop could come after its end.)
         task = SMALL | {"modules": {"robmat": 3}, "ik": {"seeds": 256, "max_iter": 10000},
-                        "targets": [{"name": "far", "position": [0.0, 0.0, 0.47], "tolerance": 0.0001}]}
+                        "targets": [{"name": "below", "position": [0.0, 0.0, -0.05], "tolerance": 0.0001}]}
         ex._set_task(parse_task(task, "t"), "t")
         ex.start()
-        wait_until(lambda: ex.state().phase == "evaluating", 300, lambda: f"not evaluating: {ex.state()}")
-        time.sleep(1.0)  # the workers are inside a long candidate now
+        wait_until(lambda: ex.state().phase == "evaluating" and ex.state().evaluated >= 1, 300,
+                   lambda: f"not evaluating: {ex.state()}")
         assert ex.stop()
         assert ex.wait(30), "the search did not stop"
         st = ex.state()

@@ -45,7 +45,7 @@ def metric_key(label: str) -> str:
 
 
 def metrics_markdown(m: dict) -> Md:
-    """The metrics as a table of readable names and values, then what each means."""
+    """The metrics as a table of readable names and values (each name's meaning on hover), then what each means."""
     rows = [METRICS_HEAD, "|---|---|"]
     legend = []
     for k, v in m.items():
@@ -56,7 +56,9 @@ def metrics_markdown(m: dict) -> Md:
         elif isinstance(v, list):
             v = ", ".join(map(str, v)) or "none"
         name, meaning = METRICS.get(k, (k, ""))
-        rows.append(f"| {cell(name)} | {cell(v)} |")
+        # The name explains itself on hover (the browser's tooltip of a title; viser's hint= is for inputs only).
+        shown = f'<span title="{html_esc(meaning)}">{cell(name)}</span>' if meaning else cell(name)
+        rows.append(f"| {shown} | {cell(v)} |")
         if meaning:
             legend.append(f"- *{esc(name)}*: {esc(meaning)}")
     return link_docs(Md("\n".join(rows) + "\n\n**What they mean**\n\n" + "\n".join(legend)

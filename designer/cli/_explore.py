@@ -83,15 +83,41 @@ def _type_list(text: str | None, what: str, cat, within=None) -> list[str]:
     return names
 
 
-def _take_ctrl_c() -> None:
+_CTRL_C = None  # threading.Event: set by the handler _take_ctrl_c installs
+
+
+def _take_ctrl_c():
     """Ctrl-C stops this command whatever SIGINT handling it inherited: a shell's background job (``cmd &``),
     nohup and some CI runners start it with SIGINT ignored, and Python keeps an ignored SIGINT. The long
-    commands (enumerate, search) install Python's own handler, so one Ctrl-C stops them cleanly."""
+    commands (enumerate, search) install a handler that raises KeyboardInterrupt, as Python's own does, and
+    also sets the returned event: a KeyboardInterrupt raised while the main thread runs a garbage-collector
+    callback or a finaliser (Dask's client has one of each) is discarded by Python, so the command checks the
+    event as well (the search's ``should_stop``) and still stops. That lost exception is not printed either:
+    one Ctrl-C, one line."""
     import signal
     import threading
 
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    global _CTRL_C
+    if _CTRL_C is None:
+        _CTRL_C = threading.Event()
+    event = _CTRL_C
+    if threading.current_thread() is not threading.main_thread():
+        return event
+
+    def handler(_signum, _frame):
+        event.set()
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    default_hook = sys.unraisablehook
+
+    def unraisable(info):
+        if isinstance(info.exc_value, KeyboardInterrupt):
+            return  # Python dropped it (a gc callback, a __del__); the event carries it
+        default_hook(info)
+
+    sys.unraisablehook = unraisable
+    return event
 
 
 def cmd_enumerate(a) -> int:
@@ -145,21 +171,21 @@ def cmd_search(a) -> int:
 
     Ctrl-C stops it whatever SIGINT handling it inherited (``_take_ctrl_c``): the records found are kept
     and one line says so."""
-    _take_ctrl_c()
+    ctrl_c = _take_ctrl_c()
     try:
-        return _search_command(a)
+        return _search_command(a, ctrl_c.is_set)
     except KeyboardInterrupt:
         print(f"interrupted: what was evaluated is in {a.output}; rerun the same command to resume", file=sys.stderr)
         return 130
 
 
-def _search_command(a) -> int:
+def _search_command(a, ctrl_c=None) -> int:
     from ..explore import load_task, search
 
     task, source = load_task(a.task)
     progress = True if a.progress else (False if a.no_progress else None)
     res = search(task, cli_catalog(a.catalog), a.output, top=a.top, workers=a.workers, scheduler=a.scheduler,
-                 progress=progress, top_dir=a.top_dir, source=source)
+                 progress=progress, top_dir=a.top_dir, source=source, should_stop=ctrl_c)
     feasible = sum(1 for r in res.records if r["score"]["feasible"])
     summary = {
         "task": task.title or a.task,

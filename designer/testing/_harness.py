@@ -109,7 +109,8 @@ def parse_metrics_markdown(md: str) -> dict[str, str]:
 
     out = {}
     for line in md.splitlines():
-        cells = [shown_text(c.strip()) for c in _CELL_SPLIT.split(line.strip()[1:-1])] if line.startswith("|") else []
+        cells = [shown_text(_TAG.sub("", c).strip()) for c in _CELL_SPLIT.split(line.strip()[1:-1])] \
+            if line.startswith("|") else []
         if len(cells) != 2 or cells[0] in ("Metric", "metric") or set(cells[0]) <= set("-"):
             continue
         out[metric_key(cells[0])] = cells[1]
