@@ -179,3 +179,23 @@ def test_a_one_shot_command_compiles_the_kernels_for_a_large_design(up_to, inter
     got = json.loads(r.stdout.strip().splitlines()[-1])
     assert got["links"] > 3
     assert got["interpreted"] is interpreted and got["numba"] is not interpreted
+
+
+DIRECT_PROBE = """
+import json, sys
+from designer.kinematics import _kernel_mode
+_kernel_mode.interpret_kernels(up_to_links=1000)
+import designer.kinematics._kernels as k  # imported directly, as the IK kernel's module does: compiled
+from designer.formats import load
+from designer.model import model_of
+m = model_of(load("examples/fig3b_ring.json"))
+m.fk([0.0] * m.n_axes)  # the pending choice follows the kernels already loaded
+print(json.dumps({"loaded": k.INTERPRETED, "mode": _kernel_mode.interpreted()}))
+"""
+
+
+def test_the_pending_choice_follows_kernels_imported_directly():
+    r = subprocess.run([sys.executable, "-c", DIRECT_PROBE], cwd=ROOT, text=True, capture_output=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout.strip().splitlines()[-1]) == {"loaded": False, "mode": False}

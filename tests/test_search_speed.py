@@ -379,3 +379,22 @@ def test_ranks_show_enough_digits_and_say_the_tie_rule():
 
     md = str(results_markdown(Ex(), St())).replace("\\.", ".")  # cells escape the markdown
     assert "0.012301" in md and "0.012302" in md and TIE_RULE.split(":")[0] in md
+
+
+def test_each_command_gets_its_own_ctrl_c_and_the_hook_is_wrapped_once():
+    """A library caller running two commands: the first one's Ctrl-C does not stop the second."""
+    import signal as _signal
+
+    from designer.cli import _explore
+
+    saved_handler, saved_hook = _signal.getsignal(_signal.SIGINT), sys.unraisablehook
+    try:
+        first = _explore._take_ctrl_c()
+        first.set()  # as the handler does on a Ctrl-C
+        hook = sys.unraisablehook
+        second = _explore._take_ctrl_c()
+        assert second is not first and not second.is_set()
+        assert sys.unraisablehook is hook  # not wrapped again
+    finally:
+        _signal.signal(_signal.SIGINT, saved_handler)
+        sys.unraisablehook = saved_hook

@@ -83,7 +83,8 @@ def _type_list(text: str | None, what: str, cat, within=None) -> list[str]:
     return names
 
 
-_CTRL_C = None  # threading.Event: set by the handler _take_ctrl_c installs
+_CTRL_C = None  # threading.Event: set by the handler _take_ctrl_c installs (the latest command's)
+_HOOKED = False  # sys.unraisablehook wrapped (once per process)
 
 
 def _take_ctrl_c():
@@ -97,10 +98,8 @@ def _take_ctrl_c():
     import signal
     import threading
 
-    global _CTRL_C
-    if _CTRL_C is None:
-        _CTRL_C = threading.Event()
-    event = _CTRL_C
+    global _CTRL_C, _HOOKED
+    event = _CTRL_C = threading.Event()  # each command its own: an earlier command's Ctrl-C does not stop this one
     if threading.current_thread() is not threading.main_thread():
         return event
 
@@ -109,14 +108,16 @@ def _take_ctrl_c():
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGINT, handler)
-    default_hook = sys.unraisablehook
+    if not _HOOKED:  # once per process, however many commands a library caller runs
+        _HOOKED = True
+        default_hook = sys.unraisablehook
 
-    def unraisable(info):
-        if isinstance(info.exc_value, KeyboardInterrupt):
-            return  # Python dropped it (a gc callback, a __del__); the event carries it
-        default_hook(info)
+        def unraisable(info):
+            if isinstance(info.exc_value, KeyboardInterrupt):
+                return  # Python dropped it (a gc callback, a __del__); the handler's event carries it
+            default_hook(info)
 
-    sys.unraisablehook = unraisable
+        sys.unraisablehook = unraisable
     return event
 
 

@@ -53,7 +53,11 @@ def decide(n_links: int | None) -> None:
     """Called once, just before the kernels are imported, with the size of the model they run first."""
     global _interpreted, _up_to
     if _up_to is not None:
-        _interpreted = n_links is not None and n_links <= _up_to
+        loaded = sys.modules.get("designer.kinematics._kernels")
+        if loaded is not None:  # something imported the kernels directly (the IK kernel does): they decide
+            _interpreted = loaded.INTERPRETED
+        else:
+            _interpreted = n_links is not None and n_links <= _up_to
         _up_to = None
         calls = list(_if_compiled)
         _if_compiled.clear()
