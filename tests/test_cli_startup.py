@@ -35,11 +35,16 @@ print(json.dumps({"rc": rc, "loaded": loaded}))
 """
 
 
-def loaded_by(args: list[str], env: dict | None = None) -> dict:
-    r = subprocess.run([sys.executable, "-c", PROBE, json.dumps(args), json.dumps(HEAVY)], cwd=ROOT, text=True,
-                       capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})}, timeout=300)
+def run_probe(code: str, *args: str, env: dict | None = None):
+    """Run ``code`` in a fresh interpreter at the repository; the JSON its last line prints."""
+    r = subprocess.run([sys.executable, "-c", code, *args], cwd=ROOT, text=True, capture_output=True,
+                       env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})}, timeout=300)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def loaded_by(args: list[str], env: dict | None = None) -> dict:
+    return run_probe(PROBE, json.dumps(args), json.dumps(HEAVY), env=env)
 
 
 def test_version_and_help_load_no_library():
@@ -102,10 +107,7 @@ def test_the_interpreted_kernels_give_the_compiled_ones_results():
     from designer.model import model_of
 
     names = ["fig3b_ring", "fig4_six_chain", "improv_arm", "fig5_platforms"]
-    r = subprocess.run([sys.executable, "-c", INTERPRETED_PROBE, json.dumps(names)], cwd=ROOT, text=True,
-                       capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=300)
-    assert r.returncode == 0, r.stderr
-    got = json.loads(r.stdout.strip().splitlines()[-1])
+    got = run_probe(INTERPRETED_PROBE, json.dumps(names))
     assert got["interpreted"] and not got["numba"]
     for name in names:
         m = model_of(load(ROOT / "examples" / f"{name}.json"))
@@ -173,10 +175,7 @@ print(json.dumps({"links": m.n_links, "interpreted": k.INTERPRETED, "numba": "nu
 @pytest.mark.parametrize("up_to, interpreted", [(1000, True), (3, False)])
 def test_a_one_shot_command_compiles_the_kernels_for_a_large_design(up_to, interpreted):
     """The choice waits for the first model's size: uncompiled up to the bound, compiled above it."""
-    r = subprocess.run([sys.executable, "-c", SIZE_PROBE, str(up_to)], cwd=ROOT, text=True, capture_output=True,
-                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=300)
-    assert r.returncode == 0, r.stderr
-    got = json.loads(r.stdout.strip().splitlines()[-1])
+    got = run_probe(SIZE_PROBE, str(up_to))
     assert got["links"] > 3
     assert got["interpreted"] is interpreted and got["numba"] is not interpreted
 
@@ -195,7 +194,4 @@ print(json.dumps({"loaded": k.INTERPRETED, "mode": _kernel_mode.interpreted()}))
 
 
 def test_the_pending_choice_follows_kernels_imported_directly():
-    r = subprocess.run([sys.executable, "-c", DIRECT_PROBE], cwd=ROOT, text=True, capture_output=True,
-                       env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=300)
-    assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout.strip().splitlines()[-1]) == {"loaded": False, "mode": False}
+    assert run_probe(DIRECT_PROBE) == {"loaded": False, "mode": False}

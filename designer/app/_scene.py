@@ -230,29 +230,25 @@ class SceneView:
             self._sync_extras(design, l, spec, nodes, free[l.module], is_root=(l.index == 0 and l.module in roots),
                               is_end=spec.end_effector or is_leaf_end)
         self._module_sig = sigs
-        self._sync_groups(design, model)
+        self._sync_groups(model, type_of)
         self.sync_environment(design)
         self.set_poses(design, poses)
 
-    def _sync_groups(self, design: Design, model) -> None:
-        """One batched mesh per (mesh file, colour); re-sent only when its set of links changes."""
+    def _sync_groups(self, model, type_of: dict) -> None:
+        """One batched mesh per (mesh file, colour); re-sent only when its set of links changes.
+        ``type_of``: module id -> its type (sync's own table)."""
         want: dict[str, tuple[str, tuple[int, int, int], list[LinkRef]]] = {}
-        cat = design.catalog
-        type_of = {m.id: cat[m.type] for m in design.modules}
         group_of: dict[int, tuple | None] = {}  # id(link spec) -> its group's (name, mesh, colour), once per spec
         for l in model.links:
             spec = type_of[l.module].links[l.index]
-            hit = group_of.get(id(spec), False)
-            if hit is False:
+            if id(spec) not in group_of:
+                group_of[id(spec)] = None
                 if spec.mesh:
                     color = tuple(int(c) for c in spec.color)
-                    hit = (group_name(spec.mesh, color), spec.mesh, color)
-                else:
-                    hit = None
-                group_of[id(spec)] = hit
-            if hit is None:
-                continue
-            want.setdefault(hit[0], (hit[1], hit[2], []))[2].append(l)
+                    group_of[id(spec)] = (group_name(spec.mesh, color), spec.mesh, color)
+            hit = group_of[id(spec)]
+            if hit is not None:
+                want.setdefault(hit[0], (hit[1], hit[2], []))[2].append(l)
         for g in list(self._groups):
             if g not in want:
                 self._groups.pop(g).handle.remove()

@@ -83,7 +83,6 @@ def _type_list(text: str | None, what: str, cat, within=None) -> list[str]:
     return names
 
 
-_CTRL_C = None  # threading.Event: set by the handler _take_ctrl_c installs (the latest command's)
 _HOOKED = False  # sys.unraisablehook wrapped (once per process)
 
 
@@ -98,8 +97,8 @@ def _take_ctrl_c():
     import signal
     import threading
 
-    global _CTRL_C, _HOOKED
-    event = _CTRL_C = threading.Event()  # each command its own: an earlier command's Ctrl-C does not stop this one
+    global _HOOKED
+    event = threading.Event()  # each command its own: an earlier command's Ctrl-C does not stop this one
     if threading.current_thread() is not threading.main_thread():
         return event
 

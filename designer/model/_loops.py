@@ -74,27 +74,24 @@ def _link_tree(design: Design):
     cat = design.catalog
     links = design.layout.links
     first: dict[str, int] = {}  # module id -> the position of its link 0
-    tables = []
+    tables: dict[str, tuple] = {}  # module id -> its type's _type_tables
     k = 0
     for m in design.modules:
         t = cat[m.type]
-        first[m.id] = k
-        tb = _type_tables(t)
-        tables.append(tb)
+        first[m.id], tables[m.id] = k, _type_tables(t)
         k += len(t.links)
     assert k == len(links)
-    by_id = {m.id: tb for m, tb in zip(design.modules, tables)}
 
     def end(ref: PortRef) -> int:
-        return first[ref.module] + by_id[ref.module][2][ref.port]
+        return first[ref.module] + tables[ref.module][2][ref.port]
 
     conn_ends = [(end(c.a), end(c.b)) for c in design.connections]
     rigid_uf = UnionFind(len(links))
     rigid = {ci for ci, (u, v) in enumerate(conn_ends) if not rigid_uf.union(u, v)}
     edges = []  # (u, v, kind, data)
-    for m, tb in zip(design.modules, tables):
+    for m in design.modules:
         f = first[m.id]
-        for ji, (pa, ch) in enumerate(tb[0]):
+        for ji, (pa, ch) in enumerate(tables[m.id][0]):
             edges.append((f + pa, f + ch, "internal", (m.id, ji)))
     edges += [(u, v, "connector", ci) for ci, (u, v) in enumerate(conn_ends) if ci not in rigid]
     uf = UnionFind(len(links))
